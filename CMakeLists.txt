@@ -1,0 +1,133 @@
+cmake_minimum_required(VERSION 3.18)
+project(edbench C)
+
+set(CMAKE_C_STANDARD 11)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(CMAKE_C_FLAGS_RELEASE "-O2")
+
+option(EDBENCH_WERROR "Treat warnings as errors" ON)
+option(EDBENCH_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+add_compile_options(-Wall -Wextra)
+if(EDBENCH_WERROR)
+  add_compile_options(-Werror)
+endif()
+add_compile_definitions(_POSIX_C_SOURCE=200809L)
+if(EDBENCH_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+# ---- dependencies -------------------------------------------------------
+find_package(PkgConfig REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS C)
+
+function(edbench_require_lib var lib header)
+  find_library(${var}_LIB NAMES ${lib} REQUIRED)
+  find_path(${var}_INC NAMES ${header} PATH_SUFFIXES suitesparse coin REQUIRED)
+  message(STATUS "edbench: ${lib}: ${${var}_LIB} (headers ${${var}_INC})")
+  set(${var}_LIB ${${var}_LIB} PARENT_SCOPE)
+  set(${var}_INC ${${var}_INC} PARENT_SCOPE)
+endfunction()
+
+edbench_require_lib(CHOLMOD cholmod cholmod.h)
+edbench_require_lib(UMFPACK umfpack umfpack.h)
+edbench_require_lib(SSCONFIG suitesparseconfig SuiteSparse_config.h)
+edbench_require_lib(LBFGS lbfgs lbfgs.h)
+edbench_require_lib(GMSH gmsh gmshc.h)
+pkg_check_modules(JANSSON REQUIRED IMPORTED_TARGET jansson)
+pkg_check_modules(GSL REQUIRED IMPORTED_TARGET gsl)
+pkg_check_modules(OPENBLAS REQUIRED IMPORTED_TARGET openblas)
+pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
+message(STATUS "edbench: jansson ${JANSSON_VERSION}, gsl ${GSL_VERSION}, openblas ${OPENBLAS_VERSION}, ipopt ${IPOPT_VERSION}")
+find_program(GNUPLOT gnuplot)
+message(STATUS "edbench: gnuplot: ${GNUPLOT}")
+set(EDBENCH_CGAL_DATA "/usr/share/doc/libcgal-dev/data.tar.gz" CACHE FILEPATH "CGAL demo data archive (meshes)")
+message(STATUS "edbench: mesh archive: ${EDBENCH_CGAL_DATA}")
+
+# ---- CUDA (optional) ----------------------------------------------------
+include(CheckLanguage)
+check_language(CUDA)
+if(CMAKE_CUDA_COMPILER)
+  set(_cuda_default ON)
+else()
+  set(_cuda_default OFF)
+endif()
+option(EDBENCH_CUDA "Build the CUDA solvers" ${_cuda_default})
+if(EDBENCH_CUDA)
+  if(NOT CMAKE_CUDA_ARCHITECTURES)
+    set(CMAKE_CUDA_ARCHITECTURES 90)
+  endif()
+  enable_language(CUDA)
+  find_package(CUDAToolkit REQUIRED)
+  message(STATUS "edbench: CUDA ${CUDAToolkit_VERSION}, architectures ${CMAKE_CUDA_ARCHITECTURES}")
+else()
+  message(STATUS "edbench: CUDA off")
+endif()
+
+# ---- the core library ---------------------------------------------------
+file(GLOB EDCORE_SOURCES CONFIGURE_DEPENDS
+  ${CMAKE_SOURCE_DIR}/model/*.c
+  ${CMAKE_SOURCE_DIR}/solvers/*.c
+  ${CMAKE_SOURCE_DIR}/solvers/forward/*.c
+  ${CMAKE_SOURCE_DIR}/solvers/adjoint/*.c
+  ${CMAKE_SOURCE_DIR}/solvers/update/*.c
+  ${CMAKE_SOURCE_DIR}/solvers/linesearch/*.c
+  ${CMAKE_SOURCE_DIR}/problems/*.c
+  ${CMAKE_SOURCE_DIR}/harness/*.c)
+list(FILTER EDCORE_SOURCES EXCLUDE REGEX ".*/harness/main\\.c$")
+if(EDBENCH_CUDA)
+  file(GLOB EDCUDA_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/solvers/cuda/*.cu)
+  list(APPEND EDCORE_SOURCES ${EDCUDA_SOURCES})
+else()
+  list(APPEND EDCORE_SOURCES ${CMAKE_SOURCE_DIR}/solvers/cuda/gpu_stub.c)
+endif()
+add_library(edcore STATIC ${EDCORE_SOURCES})
+target_include_directories(edcore PUBLIC
+  ${CMAKE_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/model ${CMAKE_SOURCE_DIR}/solvers
+  ${CMAKE_SOURCE_DIR}/problems ${CMAKE_SOURCE_DIR}/harness
+  ${CHOLMOD_INC} ${UMFPACK_INC} ${SSCONFIG_INC} ${LBFGS_INC} ${GMSH_INC})
+target_link_libraries(edcore PUBLIC
+  ${CHOLMOD_LIB} ${UMFPACK_LIB} ${SSCONFIG_LIB} ${LBFGS_LIB} ${GMSH_LIB}
+  PkgConfig::JANSSON PkgConfig::GSL PkgConfig::IPOPT PkgConfig::OPENBLAS OpenMP::OpenMP_C m)
+target_compile_definitions(edcore PUBLIC
+  EDBENCH_CGAL_DATA="${EDBENCH_CGAL_DATA}" EDBENCH_GNUPLOT="${GNUPLOT}"
+  EDBENCH_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+if(EDBENCH_CUDA)
+  target_compile_definitions(edcore PUBLIC EDBENCH_HAVE_CUDA=1)
+  target_link_libraries(edcore PUBLIC CUDA::cudart_static)
+  set_target_properties(edcore PROPERTIES CUDA_SEPARABLE_COMPILATION OFF)
+  target_compile_options(edcore PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:-Xcompiler=-Wall,-Wextra>)
+endif()
+
+execute_process(COMMAND git -C ${CMAKE_SOURCE_DIR} rev-parse --short HEAD
+  OUTPUT_VARIABLE EDBENCH_GIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT EDBENCH_GIT)
+  set(EDBENCH_GIT "unknown")
+endif()
+add_executable(edbench ${CMAKE_SOURCE_DIR}/harness/main.c)
+target_compile_definitions(edbench PRIVATE EDBENCH_GIT="${EDBENCH_GIT}")
+target_link_libraries(edbench PRIVATE edcore)
+
+# ---- tests --------------------------------------------------------------
+enable_testing()
+file(GLOB EDTEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/test_*.c)
+foreach(src ${EDTEST_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE edcore)
+  add_test(NAME ${name} COMMAND ${name})
+  set_tests_properties(${name} PROPERTIES LABELS unit SKIP_RETURN_CODE 77
+    ENVIRONMENT "EDBENCH=$<TARGET_FILE:edbench>;OMP_NUM_THREADS=2;OPENBLAS_NUM_THREADS=1")
+endforeach()
+file(GLOB EDCLI_TESTS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/cli_*.sh)
+foreach(src ${EDCLI_TESTS})
+  get_filename_component(name ${src} NAME_WE)
+  add_test(NAME ${name} COMMAND bash ${src} $<TARGET_FILE:edbench> ${CMAKE_BINARY_DIR}/testdata)
+  set_tests_properties(${name} PROPERTIES LABELS cli SKIP_RETURN_CODE 77
+    ENVIRONMENT "OMP_NUM_THREADS=2;OPENBLAS_NUM_THREADS=1")
+endforeach()

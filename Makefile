@@ -1,0 +1,45 @@
+# Thin driver: dependencies, configure, build, test, bench.
+# Every target that builds first runs scripts/deps.sh, which installs the
+# Debian packages (as root) or prints the apt-get line to run.
+BUILD ?= build
+ASAN_BUILD ?= build-asan
+JOBS ?= $(shell nproc)
+CMAKE_ARGS ?=
+
+.PHONY: all deps configure build test test-asan bench bench-gpu clean format
+
+all: build
+
+deps:
+	@bash scripts/deps.sh
+
+$(BUILD)/CMakeCache.txt: | deps
+	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=Release $(CMAKE_ARGS)
+
+configure: deps $(BUILD)/CMakeCache.txt
+
+build: configure
+	cmake --build $(BUILD) -j $(JOBS)
+
+# The whole suite on the optimised build, then the unit tests again under
+# AddressSanitizer + UndefinedBehaviorSanitizer.
+test: build test-asan
+	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
+
+test-asan: deps
+	cmake -S . -B $(ASAN_BUILD) -DCMAKE_BUILD_TYPE=Debug -DEDBENCH_SANITIZE=ON -DEDBENCH_CUDA=OFF $(CMAKE_ARGS)
+	cmake --build $(ASAN_BUILD) -j $(JOBS)
+	cd $(ASAN_BUILD) && ASAN_OPTIONS=detect_leaks=1 ctest --output-on-failure -j $(JOBS) -L unit
+
+# Main job: generate the teddy, fit it, write results/ and a plot.
+bench: build
+	bash scripts/bench_cpu.sh $(BUILD)/edbench
+
+bench-gpu: build
+	bash scripts/bench_gpu.sh $(BUILD)/edbench
+
+format:
+	clang-format -i $$(git ls-files '*.c' '*.h' '*.cu' '*.cuh')
+
+clean:
+	rm -rf $(BUILD) $(ASAN_BUILD)
