@@ -89,6 +89,8 @@ endif()
 add_library(edcore STATIC ${EDCORE_SOURCES})
 target_include_directories(edcore PUBLIC
   ${CMAKE_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/model ${CMAKE_SOURCE_DIR}/solvers
+  ${CMAKE_SOURCE_DIR}/solvers/forward ${CMAKE_SOURCE_DIR}/solvers/adjoint
+  ${CMAKE_SOURCE_DIR}/solvers/update ${CMAKE_SOURCE_DIR}/solvers/linesearch ${CMAKE_SOURCE_DIR}/solvers/cuda
   ${CMAKE_SOURCE_DIR}/problems ${CMAKE_SOURCE_DIR}/harness
   ${CHOLMOD_INC} ${UMFPACK_INC} ${SSCONFIG_INC} ${LBFGS_INC} ${GMSH_INC})
 target_link_libraries(edcore PUBLIC

@@ -18,6 +18,7 @@ typedef struct {
     int nmarker;
     int *marker_v;
     double *marker;    /* observed positions, 3*nmarker */
+    int index_base;    /* vertex numbering of the file (mesh.node's first index) */
 } ed_sample;
 
 typedef struct {

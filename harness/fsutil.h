@@ -1,0 +1,16 @@
+/* Directory helpers for writing whole result folders atomically. */
+#ifndef ED_FSUTIL_H
+#define ED_FSUTIL_H
+
+#include "err.h"
+
+int ed_mkdir_p(const char *dir, ed_err *err);
+/* Removes a directory tree (no error if absent). */
+int ed_rm_rf(const char *path);
+/* 1 if path exists and is a non-empty directory or a file. */
+int ed_path_in_use(const char *path);
+/* Renames a finished temporary folder to its final name; with replace, an
+ * existing final folder is moved aside first and removed after. */
+int ed_commit_dir(const char *tmp, const char *final, int replace, ed_err *err);
+
+#endif

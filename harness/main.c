@@ -1,0 +1,40 @@
+/* edbench: elastic parameter optimization harness. */
+#include <stdio.h>
+#include <string.h>
+
+#include "cli.h"
+
+static const char *usage =
+    "usage: edbench COMMAND [options]\n"
+    "\n"
+    "commands:\n"
+    "  generate NAME -o DIR   make a synthetic dataset (teddy, skull, cube)\n"
+    "  info DIR [--json]      sizes of a dataset\n"
+    "  simulate DIR           exact forward solve of every sample, marker mismatch\n"
+    "  gradcheck DIR          Taylor test of the adjoint gradient\n"
+    "\n"
+    "'edbench COMMAND --help' describes each command's options.\n"
+    "Common options: -v (details of inner solves), -q (errors only).\n";
+
+int main(int argc, char **argv)
+{
+    if (argc < 2 || strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0) {
+        fputs(usage, argc < 2 ? stderr : stdout);
+        return argc < 2 ? 2 : 0;
+    }
+    if (strcmp(argv[1], "--version") == 0) {
+        printf("edbench %s\n", EDBENCH_GIT);
+        return 0;
+    }
+    const char *c = argv[1];
+    if (strcmp(c, "generate") == 0)
+        return cmd_generate(argc - 1, argv + 1);
+    if (strcmp(c, "info") == 0)
+        return cmd_info(argc - 1, argv + 1);
+    if (strcmp(c, "simulate") == 0)
+        return cmd_simulate(argc - 1, argv + 1);
+    if (strcmp(c, "gradcheck") == 0)
+        return cmd_gradcheck(argc - 1, argv + 1);
+    fprintf(stderr, "edbench: unknown command '%s'\n%s", c, usage);
+    return 2;
+}

@@ -1,0 +1,56 @@
+#include "objective.h"
+
+#include <math.h>
+#include <string.h>
+
+double ed_misfit(const ed_sample *s, int nv, const double *x, double *r)
+{
+    if (r)
+        memset(r, 0, sizeof(double) * 3 * (size_t)nv);
+    double c = 0;
+    for (int q = 0; q < s->nmarker; q++) {
+        int v = s->marker_v[q];
+        for (int i = 0; i < 3; i++) {
+            double d = x[3 * v + i] - s->marker[3 * q + i];
+            c += d * d;
+            if (r)
+                r[3 * v + i] += d;
+        }
+    }
+    return 0.5 * c;
+}
+
+double ed_marker_rel_mismatch(const ed_sample *s, const double *x)
+{
+    double num = 0, den = 0;
+    for (int q = 0; q < s->nmarker; q++)
+        for (int i = 0; i < 3; i++) {
+            double y = s->marker[3 * q + i], d = x[3 * s->marker_v[q] + i] - y;
+            num += d * d;
+            den += y * y;
+        }
+    return den > 0 ? sqrt(num / den) : sqrt(num);
+}
+
+double ed_regularizer(const ed_mesh *m, const ed_reg *reg, double kmin, double kmax,
+                      const double *k, double *grad)
+{
+    double R1 = 0, R2 = 0, R3 = 0;
+    for (int t = 0; t < m->nt; t++) {
+        R1 += k[t] * k[t];
+        double c = k[t] < kmin ? kmin : (k[t] > kmax ? kmax : k[t]);
+        R2 += (c - k[t]) * (c - k[t]);
+        if (grad)
+            grad[t] += 2 * reg->tau1 * k[t] - 2 * reg->tau2 * (c - k[t]);
+    }
+    for (int p = 0; p < m->npairs; p++) {
+        int a = m->pairs[2 * p], b = m->pairs[2 * p + 1];
+        double w = 0.5 * (m->vol[a] + m->vol[b]), d = k[a] - k[b];
+        R3 += w * d * d;
+        if (grad) {
+            grad[a] += 2 * reg->tau3 * w * d;
+            grad[b] -= 2 * reg->tau3 * w * d;
+        }
+    }
+    return reg->tau1 * R1 + reg->tau2 * R2 + reg->tau3 * R3;
+}

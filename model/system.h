@@ -1,0 +1,53 @@
+/* The quasistatic system of one sample: total energy
+ *   E_j(x; k) = sum_t vol_t Psi(F_t; k_t) + sum_s stiff_s/2 |x_v - anchor_s|^2 - fext_j . x
+ * whose force is f_j(k, x) = -grad_x E_j (the paper's f, with springs as
+ * internal forces). J_x = -Hessian, J_k = -d(grad_x E)/dk. */
+#ifndef ED_SYSTEM_H
+#define ED_SYSTEM_H
+
+#include "dataset.h"
+#include "err.h"
+#include "hess_pattern.h"
+
+typedef struct {
+    const ed_dataset *ds;
+    const ed_mesh *mesh;
+    int nsamples;
+    int n;              /* 3*nv */
+    double **fext;      /* per sample: declared forces + gravity, 3*nv */
+    double *fext_norm;  /* per sample */
+    ed_hess_pattern pattern;
+    int have_pattern;
+} ed_system;
+
+int ed_system_init(ed_system *sys, const ed_dataset *ds, int build_pattern, ed_err *err);
+void ed_system_free(ed_system *sys);
+
+/* Per-tet coefficients c[3] = base + k dir (material.h). */
+static inline void ed_coef(const ed_material *m, double k, double *c)
+{
+    for (int i = 0; i < 3; i++)
+        c[i] = m->base[i] + k * m->dir[i];
+}
+
+/* Energy of sample j at x; grad (3*nv, overwritten) if non-NULL.
+ * Returns +inf if any tet is inverted. */
+double ed_system_energy(const ed_system *sys, int j, const double *k, const double *x,
+                        double *grad);
+
+/* Upper-triangle Hessian values in the pattern's order (vals: nnz). */
+void ed_system_hessian(const ed_system *sys, int j, const double *k, const double *x, int project,
+                       double *vals);
+
+/* out = H v (matrix-free). */
+void ed_system_hvp(const ed_system *sys, int j, const double *k, const double *x, const double *v,
+                   double *out);
+
+/* gk[t] += w * sum_a lam_a . d(grad_a E)/dk_t, i.e. w * (E_kx lam)_t. */
+void ed_system_dgrad_dk_dot(const ed_system *sys, const double *x, const double *lam, double w,
+                            double *gk);
+
+/* Relative residual |grad E| / |fext| for a gradient vector. */
+double ed_system_rel_residual(const ed_system *sys, int j, const double *grad);
+
+#endif
