@@ -69,6 +69,28 @@ else()
   message(STATUS "edbench: CUDA off")
 endif()
 
+# ---- versions recorded in each run's meta.json ---------------------------
+execute_process(COMMAND git -C ${CMAKE_SOURCE_DIR} rev-parse --short HEAD
+  OUTPUT_VARIABLE EDBENCH_GIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT EDBENCH_GIT)
+  set(EDBENCH_GIT "unknown")
+endif()
+function(edbench_deb_version var pkg)
+  execute_process(COMMAND dpkg-query -W -f=${Version} ${pkg}
+    OUTPUT_VARIABLE v OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+  if(NOT v)
+    set(v "unknown")
+  endif()
+  set(${var} "${v}" PARENT_SCOPE)
+endfunction()
+edbench_deb_version(EDBENCH_SUITESPARSE_VERSION libsuitesparse-dev)
+edbench_deb_version(EDBENCH_LBFGS_VERSION liblbfgs-dev)
+if(EDBENCH_CUDA)
+  set(EDBENCH_CUDA_VERSION "${CUDAToolkit_VERSION}")
+else()
+  set(EDBENCH_CUDA_VERSION "none")
+endif()
+
 # ---- the core library ---------------------------------------------------
 file(GLOB EDCORE_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_SOURCE_DIR}/model/*.c
@@ -98,7 +120,9 @@ target_link_libraries(edcore PUBLIC
   PkgConfig::JANSSON PkgConfig::GSL PkgConfig::IPOPT PkgConfig::OPENBLAS OpenMP::OpenMP_C m)
 target_compile_definitions(edcore PUBLIC
   EDBENCH_CGAL_DATA="${EDBENCH_CGAL_DATA}" EDBENCH_GNUPLOT="${GNUPLOT}"
-  EDBENCH_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  EDBENCH_SOURCE_DIR="${CMAKE_SOURCE_DIR}" EDBENCH_GIT_COMMIT="${EDBENCH_GIT}"
+  EDBENCH_SUITESPARSE_VERSION="${EDBENCH_SUITESPARSE_VERSION}" EDBENCH_LBFGS_VERSION="${EDBENCH_LBFGS_VERSION}"
+  EDBENCH_IPOPT_VERSION="${IPOPT_VERSION}" EDBENCH_CUDA_VERSION="${EDBENCH_CUDA_VERSION}")
 if(EDBENCH_CUDA)
   target_compile_definitions(edcore PUBLIC EDBENCH_HAVE_CUDA=1)
   target_link_libraries(edcore PUBLIC CUDA::cudart_static)
@@ -106,13 +130,7 @@ if(EDBENCH_CUDA)
   target_compile_options(edcore PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:-Xcompiler=-Wall,-Wextra>)
 endif()
 
-execute_process(COMMAND git -C ${CMAKE_SOURCE_DIR} rev-parse --short HEAD
-  OUTPUT_VARIABLE EDBENCH_GIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT EDBENCH_GIT)
-  set(EDBENCH_GIT "unknown")
-endif()
 add_executable(edbench ${CMAKE_SOURCE_DIR}/harness/main.c)
-target_compile_definitions(edbench PRIVATE EDBENCH_GIT="${EDBENCH_GIT}")
 target_link_libraries(edbench PRIVATE edcore)
 
 # ---- tests --------------------------------------------------------------

@@ -92,6 +92,10 @@ int ed_arg_common(ed_args *a)
         ed_log_level = 2;
         return 1;
     }
+    if (ed_arg_flag(a, "-vv")) {
+        ed_log_level = 3;
+        return 1;
+    }
     if (ed_arg_flag(a, "-q") || ed_arg_flag(a, "--quiet")) {
         ed_log_level = 0;
         return 1;

@@ -30,5 +30,6 @@ int cmd_generate(int argc, char **argv);
 int cmd_info(int argc, char **argv);
 int cmd_simulate(int argc, char **argv);
 int cmd_gradcheck(int argc, char **argv);
+int cmd_fit(int argc, char **argv);
 
 #endif

@@ -12,6 +12,7 @@ static const char *usage =
     "  info DIR [--json]      sizes of a dataset\n"
     "  simulate DIR           exact forward solve of every sample, marker mismatch\n"
     "  gradcheck DIR          Taylor test of the adjoint gradient\n"
+    "  fit DIR --method M -o RUN  fit the parameters (see 'edbench fit --help')\n"
     "\n"
     "'edbench COMMAND --help' describes each command's options.\n"
     "Common options: -v (details of inner solves), -q (errors only).\n";
@@ -23,7 +24,7 @@ int main(int argc, char **argv)
         return argc < 2 ? 2 : 0;
     }
     if (strcmp(argv[1], "--version") == 0) {
-        printf("edbench %s\n", EDBENCH_GIT);
+        printf("edbench %s\n", EDBENCH_GIT_COMMIT);
         return 0;
     }
     const char *c = argv[1];
@@ -33,6 +34,8 @@ int main(int argc, char **argv)
         return cmd_info(argc - 1, argv + 1);
     if (strcmp(c, "simulate") == 0)
         return cmd_simulate(argc - 1, argv + 1);
+    if (strcmp(c, "fit") == 0)
+        return cmd_fit(argc - 1, argv + 1);
     if (strcmp(c, "gradcheck") == 0)
         return cmd_gradcheck(argc - 1, argv + 1);
     fprintf(stderr, "edbench: unknown command '%s'\n%s", c, usage);

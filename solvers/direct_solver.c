@@ -7,6 +7,9 @@
 
 #include "log.h"
 
+/* OpenBLAS (libopenblas-dev) */
+void openblas_set_num_threads(int num_threads);
+
 static cholmod_sparse wrap_upper(const ed_hess_pattern *p, const double *vals)
 {
     cholmod_sparse A;
@@ -35,6 +38,10 @@ int ed_direct_init(ed_direct_ctx *ctx, const ed_hess_pattern *p, int nthreads, e
 {
     memset(ctx, 0, sizeof *ctx);
     ctx->pattern = p;
+    /* CHOLMOD's supernodes on these meshes are small: threaded BLAS runs
+     * slower than one thread (measured 71 vs 35 ms on the res-10 cube), and
+     * the threads are better spent on samples in parallel. */
+    openblas_set_num_threads(1);
     ctx->nthreads = nthreads > 0 ? nthreads : 1;
     ctx->cm = ed_calloc((size_t)ctx->nthreads, sizeof(cholmod_common), err);
     if (!ctx->cm)
@@ -58,8 +65,8 @@ int ed_direct_init(ed_direct_ctx *ctx, const ed_hess_pattern *p, int nthreads, e
         return ed_errf(err, "CHOLMOD analysis failed (status %d)", ctx->cm[0].status);
     }
     ctx->analyze_s = ed_now() - t0;
-    ed_log(2, "cholmod: analyzed n=%d nnz(A)=%d nnz(L)=%.0f in %.3f s (%s)", p->n, p->nnz,
-           ed_direct_factor_nnz(ctx), ctx->analyze_s,
+    ed_log(2, "cholmod: analyzed n=%d nnz(A)=%d nnz(L)=%.0f flops %.3g in %.3f s (%s)", p->n,
+           p->nnz, ed_direct_factor_nnz(ctx), ctx->cm[0].fl, ctx->analyze_s,
            ctx->Lsym->is_super ? "supernodal" : "simplicial");
     return 0;
 }

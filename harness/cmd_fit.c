@@ -1,0 +1,228 @@
+/* edbench fit DATASET --method NAME -o RUN [options] */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cli.h"
+#include "fit.h"
+#include "log.h"
+#include "methods.h"
+#include "run_files.h"
+
+static void help(void)
+{
+    printf("usage: edbench fit DATASET --method NAME -o RUN [options]\n"
+           "\nmethods (a forward solver, an adjoint solver and an update rule each):\n");
+    ed_method_print_table(stdout);
+    printf("\noptions:\n"
+           "  --lbfgs             L-BFGS (libLBFGS) instead of gradient descent\n"
+           "  --forward newton|chebyshev, --adjoint direct|chebyshev, --update gd|lbfgs\n"
+           "                      override a part of the method\n"
+           "  --A N, --B N        inner forward/adjoint iterations of inexact methods\n"
+           "                      (default: 1 Newton step or 256 Chebyshev iterations; B 256)\n"
+           "  --P N               watchdog period (default 32)\n"
+           "  --eta 0|0.9|1|opt   warm-start decay factor (default opt, eq. 14, in [0, 0.9])\n"
+           "  --dual-step on|off  larger step where k increases (default on)\n"
+           "  --dual-ratio R      step_up / step (default 1.5)\n"
+           "  --gamma G|auto      looseness of the inexact Armijo condition, eq. 12 (default auto)\n"
+           "  --iters N           outer iteration budget (default 200)\n"
+           "  --time-limit S      wall-clock budget in seconds (default none)\n"
+           "  --target C          stop once the exact objective is <= C\n"
+           "  --threads T         OpenMP threads (default: all cores)\n"
+           "  --step0 S           first step length (default: largest change 10%% of k)\n"
+           "  --newton-tol T      exact Newton tolerance (default 1e-10)\n"
+           "  --cheb-tol T        exact Chebyshev tolerance (default 1e-7)\n"
+           "  --rho R             Chebyshev spectral radius (default: estimated)\n"
+           "  --tau3-start F      tau3 continuation: start at F * tau3 (default 1: off)\n"
+           "  --tau3-every N      ... and divide by 10 every N iterations (default 50)\n"
+           "  --k FILE            start from these parameters (default: the dataset's k0)\n"
+           "  --force             replace RUN if it exists\n"
+           "Writes RUN/meta.json, iterations.csv (row by row), summary.json, k.txt, k.vtk.\n");
+}
+
+static int on_row(void *ctx, const ed_fit_row *row)
+{
+    return ed_run_row(ctx, row) ? 1 : 0;
+}
+
+int cmd_fit(int argc, char **argv)
+{
+    ed_args a = {argc, argv, 1, "fit"};
+    const char *dir = NULL, *out = NULL, *mname = NULL, *fwd = NULL, *adj = NULL, *upd = NULL;
+    const char *eta = NULL, *dual = NULL, *gamma = NULL, *kfile = NULL;
+    int lbfgs = 0, force = 0;
+    int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1;
+    double dual_ratio = -1, time_limit = -1, target = -1, step0 = -1, ntol = -1, ctol = -1;
+    double rho = -1, tau3_start = -1;
+    while (a.i < argc) {
+        if (ed_arg_flag(&a, "--help") || ed_arg_flag(&a, "-h")) {
+            help();
+            return 0;
+        }
+        if (ed_arg_common(&a) || ed_arg_str(&a, "--method", &mname) || ed_arg_str(&a, "-o", &out) ||
+            ed_arg_str(&a, "--forward", &fwd) || ed_arg_str(&a, "--adjoint", &adj) ||
+            ed_arg_str(&a, "--update", &upd) || ed_arg_int(&a, "--A", &A, 1, 1 << 20) ||
+            ed_arg_int(&a, "--B", &B, 1, 1 << 20) || ed_arg_int(&a, "--P", &P, 1, 1 << 20) ||
+            ed_arg_str(&a, "--eta", &eta) || ed_arg_str(&a, "--dual-step", &dual) ||
+            ed_arg_double(&a, "--dual-ratio", &dual_ratio, 1, 100) ||
+            ed_arg_str(&a, "--gamma", &gamma) || ed_arg_int(&a, "--iters", &iters, 0, 100000000) ||
+            ed_arg_double(&a, "--time-limit", &time_limit, 0, 1e9) ||
+            ed_arg_double(&a, "--target", &target, 0, 1e300) ||
+            ed_arg_int(&a, "--threads", &threads, 1, 1024) ||
+            ed_arg_double(&a, "--step0", &step0, 1e-300, 1e300) ||
+            ed_arg_double(&a, "--newton-tol", &ntol, 1e-16, 1e-2) ||
+            ed_arg_double(&a, "--cheb-tol", &ctol, 1e-16, 1e-1) ||
+            ed_arg_double(&a, "--rho", &rho, 0.01, 0.999999) ||
+            ed_arg_double(&a, "--tau3-start", &tau3_start, 1, 1e12) ||
+            ed_arg_int(&a, "--tau3-every", &tau3_every, 1, 1 << 20) || ed_arg_str(&a, "--k", &kfile))
+            continue;
+        if (ed_arg_flag(&a, "--lbfgs")) {
+            lbfgs = 1;
+            continue;
+        }
+        if (ed_arg_flag(&a, "--force")) {
+            force = 1;
+            continue;
+        }
+        if (argv[a.i][0] != '-' && !dir) {
+            dir = argv[a.i++];
+            continue;
+        }
+        ed_arg_unknown(&a);
+    }
+    if (!dir)
+        ed_die("fit: dataset folder required (see --help)");
+    if (!mname)
+        ed_die("fit: --method NAME is required (see --help)");
+    if (!out)
+        ed_die("fit: -o RUN is required");
+    const ed_method *m = ed_method_find(mname);
+    if (!m)
+        ed_die("fit: unknown method '%s' (see 'edbench fit --help' for the table)", mname);
+    ed_fit_opts o = ed_fit_defaults(m);
+    if (fwd && (o.forward = ed_forward_parse(fwd)) < 0)
+        ed_die("fit: unknown forward solver '%s' (newton, chebyshev)", fwd);
+    if (adj && (o.adjoint = ed_adjoint_parse(adj)) < 0)
+        ed_die("fit: unknown adjoint solver '%s' (direct, chebyshev)", adj);
+    if (upd && (o.update = ed_update_parse(upd)) < 0)
+        ed_die("fit: unknown update rule '%s' (gd, lbfgs)", upd);
+    if (lbfgs)
+        o.update = ED_UPD_LBFGS;
+    /* the default A depends on the (possibly overridden) forward solver */
+    o.A = o.forward == ED_FWD_NEWTON ? 1 : 256;
+    if (A > 0)
+        o.A = A;
+    if (B > 0)
+        o.B = B;
+    if (P > 0)
+        o.P = P;
+    if (eta) {
+        if (strcmp(eta, "opt") == 0)
+            o.eta_opt = 1;
+        else {
+            char *end;
+            double v = strtod(eta, &end);
+            if (*end || end == eta || !(v >= 0 && v <= 1))
+                ed_die("fit: --eta expects 0, 0.9, 1 (any value in [0, 1]) or opt, got '%s'", eta);
+            o.eta_opt = 0;
+            o.eta = v;
+        }
+    }
+    if (dual) {
+        if (strcmp(dual, "on") == 0)
+            o.dual_step = 1;
+        else if (strcmp(dual, "off") == 0)
+            o.dual_step = 0;
+        else
+            ed_die("fit: --dual-step expects on or off, got '%s'", dual);
+    }
+    if (dual_ratio > 0)
+        o.dual_ratio = dual_ratio;
+    if (gamma) {
+        if (strcmp(gamma, "auto") == 0)
+            o.gamma_auto = 1;
+        else {
+            char *end;
+            double v = strtod(gamma, &end);
+            if (*end || end == gamma || !(v >= 0) || !isfinite(v))
+                ed_die("fit: --gamma expects a number >= 0 or auto, got '%s'", gamma);
+            o.gamma_auto = 0;
+            o.gamma = v;
+        }
+    }
+    if (iters >= 0)
+        o.iters = iters;
+    if (time_limit >= 0)
+        o.time_limit = time_limit;
+    if (time_limit > 0 && iters < 0)
+        o.iters = 100000000; /* the time limit is the budget */
+    if (o.iters == 0 && !(o.time_limit > 0))
+        ed_die("fit: the budget is zero (--iters must be > 0, or give --time-limit S > 0)");
+    if (target > 0)
+        o.target = target;
+    o.threads = threads;
+    if (step0 > 0)
+        o.step0 = step0;
+    if (ntol > 0)
+        o.newton_tol = ntol;
+    if (ctol > 0)
+        o.cheb_tol = ctol;
+    if (rho > 0)
+        o.rho = rho;
+    if (tau3_start >= 1)
+        o.tau3_start = tau3_start;
+    if (tau3_every > 0)
+        o.tau3_every = tau3_every;
+
+    ed_dataset ds;
+    ed_err err = {{0}};
+    if (ed_dataset_load(dir, &ds, &err)) {
+        fprintf(stderr, "edbench: %s\n", err.msg);
+        return 1;
+    }
+    int nt = ds.mesh.nt, rc = 1;
+    double *k = malloc(sizeof(double) * (size_t)nt), *kt = malloc(sizeof(double) * (size_t)nt);
+    memcpy(k, ds.k0, sizeof(double) * (size_t)nt);
+    ed_system sys;
+    memset(&sys, 0, sizeof sys);
+    ed_run_files rf;
+    memset(&rf, 0, sizeof rf);
+    if (kfile && ed_read_k(kfile, nt, k, &err))
+        goto out;
+    int tr = ed_dataset_read_truth(&ds, kt, &err);
+    if (tr < 0)
+        goto out;
+    const double *k_true = tr == 0 ? kt : NULL;
+    if (ed_system_init(&sys, &ds, 1, &err))
+        goto out;
+    if (ed_run_open(&rf, out, force, &err))
+        goto out;
+    if (ed_run_write_meta(out, argc + 1, argv - 1, mname, &o, &ds, NULL, &err))
+        goto out;
+    ed_log(1, "fit: %s on %s (%d tets, %d samples): forward=%s adjoint=%s update=%s %s", mname,
+           dir, nt, ds.nsamples, ed_forward_name(o.forward), ed_adjoint_name(o.adjoint),
+           ed_update_name(o.update), o.exact ? "exact" : "inexact");
+    ed_fit_callbacks cb = {&rf, on_row};
+    ed_fit_result res;
+    if (ed_fit(&sys, &o, k, k_true, &cb, &res, &err))
+        goto out;
+    if (ed_run_write_summary(out, mname, &res, &ds, &err) ||
+        ed_run_write_k(out, &ds, k, k_true, &err))
+        goto out;
+    ed_log(1, "fit: %d iterations in %.2f s (%s); exact objective %.6e -> %.6e, k_rel_err %.4f -> "
+              "%.4f",
+           res.iters, res.time_s, res.stop_reason, res.obj_exact_initial, res.obj_exact_final,
+           res.k_rel_err_initial, res.k_rel_err_final);
+    rc = 0;
+out:
+    if (rc)
+        fprintf(stderr, "edbench: fit: %s\n", err.msg);
+    ed_run_close(&rf);
+    if (sys.ds)
+        ed_system_free(&sys);
+    free(k);
+    free(kt);
+    ed_dataset_free(&ds);
+    return rc;
+}

@@ -1,0 +1,275 @@
+#include "run_files.h"
+
+#include <cholmod.h>
+#include <gsl/gsl_version.h>
+#include <jansson.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "atomic_file.h"
+#include "fsutil.h"
+#include "gpu.h"
+#include "mesh_io.h"
+
+char *openblas_get_config(void);
+
+static const char *csv_header = "iter,time_s,obj_inexact,obj_exact,grad_norm,step,step_up,A,B,eta,"
+                                "backtracks,k_rel_err,forward_s,adjoint_s,event,tau3\n";
+
+int ed_run_open(ed_run_files *rf, const char *dir, int replace, ed_err *err)
+{
+    memset(rf, 0, sizeof *rf);
+    snprintf(rf->dir, sizeof rf->dir, "%s", dir);
+    if (ed_path_in_use(dir)) {
+        if (!replace)
+            return ed_errf(err, "%s: already exists and is not empty (use --force to replace it)",
+                           dir);
+        ed_rm_rf(dir);
+    }
+    if (ed_mkdir_p(dir, err))
+        return -1;
+    char path[4200];
+    snprintf(path, sizeof path, "%s/iterations.csv", dir);
+    rf->csv = fopen(path, "w");
+    if (!rf->csv)
+        return ed_errf(err, "%s: cannot write", path);
+    fputs(csv_header, rf->csv);
+    fflush(rf->csv);
+    return 0;
+}
+
+static void num(FILE *f, double v, const char *fmt)
+{
+    if (isfinite(v))
+        fprintf(f, fmt, v);
+}
+
+int ed_run_row(ed_run_files *rf, const ed_fit_row *r)
+{
+    FILE *f = rf->csv;
+    /* the whole row goes out in one write, so a killed run leaves whole rows */
+    char buf[1024];
+    FILE *m = fmemopen(buf, sizeof buf, "w");
+    if (!m)
+        return -1;
+    fprintf(m, "%d,", r->iter);
+    num(m, r->time_s, "%.6f");
+    fputc(',', m);
+    num(m, r->obj_inexact, "%.12e");
+    fputc(',', m);
+    num(m, r->obj_exact, "%.12e");
+    fputc(',', m);
+    num(m, r->grad_norm, "%.6e");
+    fputc(',', m);
+    num(m, r->step, "%.6e");
+    fputc(',', m);
+    num(m, r->step_up, "%.6e");
+    fprintf(m, ",%d,%d,", r->A, r->B);
+    num(m, r->eta, "%.4f");
+    fprintf(m, ",%d,", r->backtracks);
+    num(m, r->k_rel_err, "%.8f");
+    fputc(',', m);
+    num(m, r->forward_s, "%.6f");
+    fputc(',', m);
+    num(m, r->adjoint_s, "%.6f");
+    fprintf(m, ",%s,", r->event);
+    num(m, r->tau3, "%.6e");
+    fputc('\n', m);
+    fclose(m);
+    fputs(buf, f);
+    fflush(f);
+    rf->rows++;
+    return ferror(f) ? -1 : 0;
+}
+
+void ed_run_close(ed_run_files *rf)
+{
+    if (rf->csv)
+        fclose(rf->csv);
+    rf->csv = NULL;
+}
+
+static int write_json(const char *path, json_t *root, ed_err *err)
+{
+    ed_atomic_file af;
+    if (ed_atomic_open(&af, path, err))
+        return -1;
+    char *txt = json_dumps(root, JSON_INDENT(2) | JSON_REAL_PRECISION(12));
+    fputs(txt, af.f);
+    fputc('\n', af.f);
+    free(txt);
+    return ed_atomic_commit(&af, err);
+}
+
+static void cpu_name(char *buf, size_t n)
+{
+    snprintf(buf, n, "unknown");
+    FILE *f = fopen("/proc/cpuinfo", "r");
+    if (!f)
+        return;
+    char line[512];
+    while (fgets(line, sizeof line, f))
+        if (strncmp(line, "model name", 10) == 0) {
+            char *c = strchr(line, ':');
+            if (c) {
+                c++;
+                while (*c == ' ')
+                    c++;
+                c[strcspn(c, "\n")] = 0;
+                snprintf(buf, n, "%s", c);
+            }
+            break;
+        }
+    fclose(f);
+}
+
+/* The source tree's commit now (the build may be older than the tree's
+ * last commit only if it was not rebuilt), else the configure-time one. */
+static const char *git_commit(void)
+{
+    static char buf[64];
+    FILE *p = popen("git -C '" EDBENCH_SOURCE_DIR "' rev-parse --short HEAD 2>/dev/null", "r");
+    buf[0] = 0;
+    if (p) {
+        if (!fgets(buf, sizeof buf, p))
+            buf[0] = 0;
+        pclose(p);
+    }
+    buf[strcspn(buf, "\n")] = 0;
+    return buf[0] ? buf : EDBENCH_GIT_COMMIT;
+}
+
+char *ed_build_info_json(void)
+{
+    json_t *b = json_object();
+    char cpu[256], gpu[256] = "", why[256] = "";
+    double peak = 0;
+    cpu_name(cpu, sizeof cpu);
+    json_object_set_new(b, "git_commit", json_string(git_commit()));
+    json_object_set_new(b, "compiler", json_string(__VERSION__));
+    json_object_set_new(b, "cpu", json_string(cpu));
+    json_object_set_new(b, "cores", json_integer(sysconf(_SC_NPROCESSORS_ONLN)));
+    if (ed_gpu_available(gpu, sizeof gpu, &peak, why, sizeof why))
+        json_object_set_new(b, "gpu", json_pack("{sssf}", "name", gpu, "peak_gbs", peak));
+    else
+        json_object_set_new(b, "gpu", json_string(why));
+    char v[64];
+    snprintf(v, sizeof v, "%d.%d.%d", CHOLMOD_MAIN_VERSION, CHOLMOD_SUB_VERSION,
+             CHOLMOD_SUBSUB_VERSION);
+    json_t *lib = json_object();
+    json_object_set_new(lib, "cholmod", json_string(v));
+    json_object_set_new(lib, "suitesparse", json_string(EDBENCH_SUITESPARSE_VERSION));
+    json_object_set_new(lib, "ipopt", json_string(EDBENCH_IPOPT_VERSION));
+    json_object_set_new(lib, "liblbfgs", json_string(EDBENCH_LBFGS_VERSION));
+    json_object_set_new(lib, "gsl", json_string(GSL_VERSION));
+    json_object_set_new(lib, "jansson", json_string(JANSSON_VERSION));
+    json_object_set_new(lib, "blas", json_string(openblas_get_config()));
+    json_object_set_new(lib, "cuda", json_string(EDBENCH_CUDA_VERSION));
+    json_object_set_new(b, "libraries", lib);
+    char *s = json_dumps(b, JSON_COMPACT);
+    json_decref(b);
+    return s;
+}
+
+int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method,
+                      const ed_fit_opts *o, const ed_dataset *ds, const char *extra_json,
+                      ed_err *err)
+{
+    json_t *root = json_object();
+    json_t *cmd = json_array();
+    for (int i = 0; i < argc; i++)
+        json_array_append_new(cmd, json_string(argv[i]));
+    json_object_set_new(root, "command", cmd);
+    json_object_set_new(root, "dataset", json_string(ds->dir));
+    json_object_set_new(root, "method", json_string(method));
+    json_object_set_new(root, "composition",
+                        json_pack("{sssssssb}", "forward", ed_forward_name(o->forward), "adjoint",
+                                  ed_adjoint_name(o->adjoint), "update", ed_update_name(o->update),
+                                  "exact", o->exact));
+    json_t *op = json_object();
+    json_object_set_new(op, "A", json_integer(o->A));
+    json_object_set_new(op, "B", json_integer(o->B));
+    json_object_set_new(op, "P", json_integer(o->P));
+    json_object_set_new(op, "eta", o->eta_opt ? json_string("opt") : json_real(o->eta));
+    json_object_set_new(op, "eta0", json_real(o->eta0));
+    json_object_set_new(op, "dual_step", json_boolean(o->dual_step));
+    json_object_set_new(op, "dual_ratio", json_real(o->dual_ratio));
+    json_object_set_new(op, "gamma", o->gamma_auto ? json_string("auto") : json_real(o->gamma));
+    json_object_set_new(op, "armijo", json_real(o->armijo));
+    json_object_set_new(op, "beta", json_real(o->beta));
+    json_object_set_new(op, "step_growth", json_real(o->step_growth));
+    json_object_set_new(op, "iters", json_integer(o->iters));
+    json_object_set_new(op, "time_limit", json_real(o->time_limit));
+    json_object_set_new(op, "threads", json_integer(o->threads));
+    json_object_set_new(op, "newton_tol", json_real(o->newton_tol));
+    json_object_set_new(op, "cheb_tol", json_real(o->cheb_tol));
+    json_object_set_new(op, "rho", o->rho > 0 ? json_real(o->rho) : json_string("auto"));
+    json_object_set_new(op, "tau", json_pack("{sfsfsf}", "tau1", ds->reg.tau1, "tau2", ds->reg.tau2,
+                                             "tau3", ds->reg.tau3));
+    json_object_set_new(op, "tau3_start", json_real(o->tau3_start));
+    json_object_set_new(op, "tau3_every", json_integer(o->tau3_every));
+    json_object_set_new(op, "lbfgs_m", json_integer(o->lbfgs_m));
+    json_object_set_new(root, "options", op);
+    char *bi = ed_build_info_json();
+    json_object_set_new(root, "build", json_loads(bi, 0, NULL));
+    free(bi);
+    if (extra_json) {
+        json_t *ex = json_loads(extra_json, 0, NULL);
+        if (ex)
+            json_object_set_new(root, "extra", ex);
+    }
+    char path[4200];
+    snprintf(path, sizeof path, "%s/meta.json", dir);
+    int rc = write_json(path, root, err);
+    json_decref(root);
+    return rc;
+}
+
+static json_t *jnum(double v)
+{
+    return isfinite(v) ? json_real(v) : json_null();
+}
+
+int ed_run_write_summary(const char *dir, const char *method, const ed_fit_result *r,
+                         const ed_dataset *ds, ed_err *err)
+{
+    json_t *root = json_object();
+    json_object_set_new(root, "method", json_string(method));
+    json_object_set_new(root, "dataset", json_string(ds->dir));
+    json_object_set_new(root, "iterations", json_integer(r->iters));
+    json_object_set_new(root, "time_s", jnum(r->time_s));
+    json_object_set_new(root, "obj_exact_initial", jnum(r->obj_exact_initial));
+    json_object_set_new(root, "obj_exact_final", jnum(r->obj_exact_final));
+    json_object_set_new(root, "k_rel_err_initial", jnum(r->k_rel_err_initial));
+    json_object_set_new(root, "k_rel_err_final", jnum(r->k_rel_err_final));
+    json_object_set_new(root, "watchdog_passes", json_integer(r->watchdog_passes));
+    json_object_set_new(root, "watchdog_backtracks", json_integer(r->watchdog_backtracks));
+    json_object_set_new(root, "lbfgs_restarts", json_integer(r->lbfgs_restarts));
+    json_object_set_new(root, "nan_events", json_integer(r->nan_events));
+    json_object_set_new(root, "A_final", json_integer(r->A_final));
+    json_object_set_new(root, "B_final", json_integer(r->B_final));
+    json_object_set_new(root, "gamma", jnum(r->gamma));
+    json_object_set_new(root, "chebyshev_rho", jnum(r->rho));
+    json_object_set_new(root, "jacobi_alpha", jnum(r->alpha_jacobi));
+    json_object_set_new(root, "stop_reason", json_string(r->stop_reason));
+    char path[4200];
+    snprintf(path, sizeof path, "%s/summary.json", dir);
+    int rc = write_json(path, root, err);
+    json_decref(root);
+    return rc;
+}
+
+int ed_run_write_k(const char *dir, const ed_dataset *ds, const double *k, const double *k_true,
+                   ed_err *err)
+{
+    char path[4200];
+    snprintf(path, sizeof path, "%s/k.txt", dir);
+    if (ed_write_k(path, ds->mesh.nt, k, err))
+        return -1;
+    ed_vtk_field cells[2] = {{"k", 1, k}, {"k_true", 1, k_true}};
+    snprintf(path, sizeof path, "%s/k.vtk", dir);
+    return ed_write_vtk(path, &ds->mesh, NULL, cells, k_true ? 2 : 1, NULL, 0, err);
+}

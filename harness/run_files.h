@@ -1,0 +1,38 @@
+/* The run folder (docs/formats.md): meta.json, iterations.csv (row by row),
+ * summary.json, k.txt and k.vtk. */
+#ifndef ED_RUN_FILES_H
+#define ED_RUN_FILES_H
+
+#include <stdio.h>
+
+#include "dataset.h"
+#include "err.h"
+#include "fit.h"
+
+typedef struct {
+    FILE *csv;
+    char dir[4096];
+    int rows;
+} ed_run_files;
+
+/* Creates DIR (refusing a non-empty one unless replace) and opens
+ * iterations.csv with its header. */
+int ed_run_open(ed_run_files *rf, const char *dir, int replace, ed_err *err);
+/* Writes and flushes one row (NaN/Inf fields are written empty). */
+int ed_run_row(ed_run_files *rf, const ed_fit_row *row);
+void ed_run_close(ed_run_files *rf);
+
+/* meta.json: command line, composition, options, build and machine. */
+int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method,
+                      const ed_fit_opts *o, const ed_dataset *ds, const char *extra_json,
+                      ed_err *err);
+int ed_run_write_summary(const char *dir, const char *method, const ed_fit_result *r,
+                         const ed_dataset *ds, ed_err *err);
+/* k.txt and k.vtk (cell data k, and k_true when given). */
+int ed_run_write_k(const char *dir, const ed_dataset *ds, const double *k, const double *k_true,
+                   ed_err *err);
+
+/* Facts about the build and machine, as a JSON object text (malloc'd). */
+char *ed_build_info_json(void);
+
+#endif

@@ -1,0 +1,83 @@
+/* Parameter fitting: Algorithm 1 of the paper with its safeguards (section 5),
+ * or L-BFGS, over any composition of forward and adjoint solvers.
+ *
+ * Single-call API in the style of libLBFGS: fill an ed_fit_opts (start from
+ * ed_fit_defaults), pass callbacks for rows and progress, call ed_fit(). */
+#ifndef ED_FIT_H
+#define ED_FIT_H
+
+#include "eval_exact.h"
+#include "forward_chebyshev.h"
+#include "jacobi_precond.h"
+#include "methods.h"
+#include "system.h"
+
+typedef struct {
+    int forward, adjoint, update, exact; /* composition (methods.h) */
+    int A, B;              /* inexact inner iterations (0: the solver's default) */
+    int A_max, B_max;      /* cap when the watchdog grows them */
+    int P;                 /* watchdog period (inexact) */
+    double eta;            /* warm-start decay factor, used when !eta_opt */
+    int eta_opt;           /* eq. 14, clamped to [0, eta0] */
+    double eta0;
+    int dual_step;         /* larger step where k increases */
+    double dual_ratio;     /* step_up / step */
+    double gamma;          /* looseness of eq. 12 (inexact) */
+    int gamma_auto;        /* estimate gamma in a pre-computation (section 5.2) */
+    double armijo;         /* alpha of eqs. 10-12 */
+    double beta;           /* backtracking factor */
+    double step_growth;    /* next iteration starts from step * growth */
+    double step0;          /* 0: auto (largest first change 10% of k) */
+    int max_backtracks;
+    int iters;             /* outer iteration budget */
+    double time_limit;     /* seconds, 0: none */
+    double target;         /* stop when the exact objective is <= target (0: off) */
+    int threads;
+    double newton_tol;     /* exact Newton, also the watchdog's exact solve */
+    double cheb_tol;       /* exact Chebyshev forward/adjoint tolerance */
+    int cheb_max;          /* iteration cap of an exact Chebyshev solve */
+    double rho;            /* Chebyshev spectral radius, 0: estimate */
+    double tau3_start;     /* tau3 continuation: start at tau3 * tau3_start ... */
+    int tau3_every;        /* ... and divide by 10 every tau3_every iterations */
+    int lbfgs_m;
+    unsigned long seed;
+} ed_fit_opts;
+
+ed_fit_opts ed_fit_defaults(const ed_method *m);
+
+/* One row of iterations.csv. obj_exact is NaN when not computed. */
+typedef struct {
+    int iter;
+    double time_s, obj_inexact, obj_exact, grad_norm, step, step_up;
+    int A, B;
+    double eta;
+    int backtracks;
+    double k_rel_err, forward_s, adjoint_s;
+    char event[64];
+    double tau3;
+} ed_fit_row;
+
+typedef struct {
+    void *ctx;
+    /* called for every row; return nonzero to stop the fit */
+    int (*row)(void *ctx, const ed_fit_row *row);
+} ed_fit_callbacks;
+
+typedef struct {
+    int iters;
+    double time_s;
+    double obj_exact_initial, obj_exact_final;
+    double k_rel_err_initial, k_rel_err_final;
+    int watchdog_passes, watchdog_backtracks, lbfgs_restarts, nan_events;
+    int A_final, B_final;
+    double gamma;
+    double rho, alpha_jacobi;
+    char stop_reason[128];
+} ed_fit_result;
+
+/* Fits k (nt values: the start on entry, the result on return). k_true may
+ * be NULL (then k_rel_err is NaN). Returns 0, or -1 with err set. */
+int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *k_true,
+           const ed_fit_callbacks *cb, ed_fit_result *res, ed_err *err);
+
+#endif

@@ -1,0 +1,41 @@
+/* Shared by fit.c and the update rules in update/. Internal to solvers/. */
+#ifndef ED_FIT_INTERNAL_H
+#define ED_FIT_INTERNAL_H
+
+#include "fit.h"
+#include "fit_state.h"
+
+typedef struct {
+    ed_fit_state fs;
+    const ed_fit_opts *o;
+    const ed_fit_callbacks *cb;
+    ed_fit_result *res;
+    ed_err *err;
+    double *k, *g, *kt;
+    double t_start;
+    double gamma;
+    double misfit_exact0;
+    double tau3_final;
+    ed_fit_row pending; /* rows go out one behind, so the last gets obj_exact */
+    int have_pending;
+    int stop_requested;
+} ed_fit_run;
+
+/* Queues a row (iteration it) and writes the previous one. Returns nonzero
+ * when the caller asked to stop. */
+int fit_emit_row(ed_fit_run *R, int it, double obj_inexact, double obj_exact, const double *g,
+                 double step, double step_up, int backtracks, const char *event);
+/* 1 when the time budget or the target is reached (sets stop_reason). */
+int fit_budget_done(ed_fit_run *R, double obj_exact);
+/* tau3 continuation: updates the current tau3 at iteration it, adds the
+ * change of grad R to R->g, and notes it in event. Returns 1 if it changed. */
+int fit_tau3_update(ed_fit_run *R, int it, char *event, size_t n);
+/* R(k) with the current tau3. */
+double fit_reg(const ed_fit_run *R, const double *k);
+/* Pre-computation of gamma (section 5.2). */
+void fit_estimate_gamma(ed_fit_run *R, double s, double ratio, double floor_k);
+
+int fit_gd(ed_fit_run *R);
+int fit_lbfgs(ed_fit_run *R);
+
+#endif

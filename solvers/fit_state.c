@@ -1,0 +1,440 @@
+#include "fit_state.h"
+
+#include <math.h>
+#include <omp.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "adjoint_chebyshev.h"
+#include "log.h"
+#include "objective.h"
+
+static double **alloc_rows(int J, int n, ed_err *err)
+{
+    double **r = ed_calloc((size_t)J, sizeof(double *), err);
+    if (!r)
+        return NULL;
+    for (int j = 0; j < J; j++)
+        if (!(r[j] = ed_calloc((size_t)n, sizeof(double), err))) {
+            for (int i = 0; i < j; i++)
+                free(r[i]);
+            free(r);
+            return NULL;
+        }
+    return r;
+}
+
+static void free_rows(double **r, int J)
+{
+    if (!r)
+        return;
+    for (int j = 0; j < J; j++)
+        free(r[j]);
+    free(r);
+}
+
+int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const double *k0,
+            const double *k_true, ed_err *err)
+{
+    memset(fs, 0, sizeof *fs);
+    fs->sys = sys;
+    fs->o = o;
+    fs->k_true = k_true;
+    fs->J = sys->nsamples;
+    fs->n = sys->n;
+    fs->nt = sys->mesh->nt;
+    fs->nthreads = o->threads > 0 ? o->threads : omp_get_max_threads();
+    fs->A = o->A;
+    fs->B = o->B;
+    fs->reg = sys->ds->reg;
+    if (ed_eval_exact_init(&fs->ex, sys, fs->nthreads, err))
+        return -1;
+    fs->ex.nopt.tol = o->newton_tol;
+    int J = fs->J, n = fs->n;
+    fs->x = alloc_rows(J, n, err);
+    fs->xprev = alloc_rows(J, n, err);
+    fs->xt = alloc_rows(J, n, err);
+    fs->lam = alloc_rows(J, n, err);
+    fs->hv = alloc_rows(J, n, err);
+    fs->eta_t = ed_calloc((size_t)J, sizeof(double), err);
+    fs->eta = ed_calloc((size_t)J, sizeof(double), err);
+    fs->misfit_t = ed_calloc((size_t)J, sizeof(double), err);
+    fs->misfit = ed_calloc((size_t)J, sizeof(double), err);
+    fs->trial_ok = ed_calloc((size_t)J, sizeof(int), err);
+    fs->gk = ed_calloc((size_t)fs->nthreads * (size_t)fs->nt, sizeof(double), err);
+    fs->cw = ed_calloc((size_t)J, sizeof(ed_cheb_work), err);
+    if (!fs->x || !fs->xprev || !fs->xt || !fs->lam || !fs->hv || !fs->eta_t || !fs->eta ||
+        !fs->misfit_t || !fs->misfit || !fs->trial_ok || !fs->gk || !fs->cw)
+        goto fail;
+    int need_cheb = o->forward == ED_FWD_CHEBYSHEV || o->adjoint == ED_ADJ_CHEBYSHEV;
+    if (need_cheb) {
+        for (int j = 0; j < J; j++)
+            if (ed_cheb_work_init(&fs->cw[j], sys->mesh->nv, err))
+                goto fail;
+        /* Chebyshev parameters from sample 0 at rest and k0 */
+        if (ed_cheb_estimate(sys, 0, k0, sys->mesh->X, 200, &fs->cp, err))
+            goto fail;
+        if (o->rho > 0)
+            fs->cp.rho = o->rho;
+    }
+    for (int j = 0; j < J; j++) {
+        memcpy(fs->x[j], sys->mesh->X, sizeof(double) * (size_t)n);
+        memcpy(fs->xprev[j], sys->mesh->X, sizeof(double) * (size_t)n);
+    }
+    return 0;
+fail:
+    fs_free(fs);
+    return -1;
+}
+
+void fs_free(ed_fit_state *fs)
+{
+    if (!fs->sys)
+        return;
+    int J = fs->J;
+    free_rows(fs->x, J);
+    free_rows(fs->xprev, J);
+    free_rows(fs->xt, J);
+    free_rows(fs->lam, J);
+    free_rows(fs->hv, J);
+    free(fs->eta_t);
+    free(fs->eta);
+    free(fs->misfit_t);
+    free(fs->misfit);
+    free(fs->trial_ok);
+    free(fs->gk);
+    if (fs->cw)
+        for (int j = 0; j < J; j++)
+            ed_cheb_work_free(&fs->cw[j]);
+    free(fs->cw);
+    ed_eval_exact_free(&fs->ex);
+    memset(fs, 0, sizeof *fs);
+}
+
+int fs_initial_state(ed_fit_state *fs, const double *k, ed_err *err)
+{
+    ed_eval_exact_reset(&fs->ex);
+    double C;
+    if (ed_eval_exact_run(&fs->ex, k, &C, NULL, err))
+        return -1;
+    for (int j = 0; j < fs->J; j++) {
+        memcpy(fs->x[j], fs->ex.x[j], sizeof(double) * (size_t)fs->n);
+        memcpy(fs->xprev[j], fs->ex.x[j], sizeof(double) * (size_t)fs->n);
+        fs->misfit[j] = fs->ex.misfit[j];
+    }
+    /* the forward factor sits at x for Newton forwards */
+    fs->factor_fresh = 1;
+    return 0;
+}
+
+static double dot(int n, const double *a, const double *b)
+{
+    double s = 0;
+    for (int i = 0; i < n; i++)
+        s += a[i] * b[i];
+    return s;
+}
+
+/* Optimal eta of eq. 14 for sample j at parameters k: minimises
+ * |eta J_x d + f(x)| with d = x - xprev, i.e. eta = -(H d . grad E)/(H d . H d). */
+static double eta_optimal(ed_fit_state *fs, int j, const double *k)
+{
+    int n = fs->n;
+    double *d = fs->xt[j], *hd = fs->hv[j];
+    double dd = 0;
+    for (int i = 0; i < n; i++) {
+        d[i] = fs->x[j][i] - fs->xprev[j][i];
+        dd += d[i] * d[i];
+    }
+    if (dd == 0)
+        return 0;
+    double *grad = fs->cw[j].g ? fs->cw[j].g : NULL;
+    double *tmp = NULL;
+    if (!grad)
+        grad = tmp = malloc(sizeof(double) * (size_t)n);
+    double E = ed_system_energy(fs->sys, j, k, fs->x[j], grad);
+    double eta = 0;
+    if (isfinite(E)) {
+        ed_system_hvp(fs->sys, j, k, fs->x[j], d, hd);
+        double num = -dot(n, hd, grad), den = dot(n, hd, hd);
+        eta = den > 0 ? num / den : 0;
+    }
+    free(tmp);
+    ed_log(3, "eta_optimal sample %d: %.4f", j, eta);
+    if (!(eta > 0))
+        eta = 0;
+    return eta > fs->o->eta0 ? fs->o->eta0 : eta;
+}
+
+static int forward_one(ed_fit_state *fs, int j, const double *k, double *x, ed_err *err)
+{
+    const ed_fit_opts *o = fs->o;
+    ed_forward_stats st;
+    if (o->forward == ED_FWD_NEWTON) {
+        ed_newton_opts no = fs->ex.nopt;
+        no.tol = o->newton_tol;
+        no.fixed_steps = o->exact ? 0 : fs->A;
+        no.factor_at_end = o->adjoint == ED_ADJ_DIRECT;
+        int rc = forward_newton_cholmod(fs->sys, &fs->ex.dctx, &fs->ex.fac[j], j, k, x, &no, &st,
+                                        err);
+        if (rc > 0)
+            return ed_errf(err, "sample %d: Newton did not converge (residual %.3g)", j,
+                           st.rel_res);
+        return rc;
+    }
+    int iters = o->exact ? o->cheb_max : fs->A;
+    double tol = o->exact ? o->cheb_tol : 0;
+    int rc = forward_chebyshev(fs->sys, j, k, x, iters, tol, &fs->cp, &fs->cw[j], &st, err);
+    if (rc > 0)
+        ed_log(2, "sample %d: exact Chebyshev forward stopped at residual %.3g after %d iterations",
+               j, st.rel_res, st.iters);
+    return rc < 0 ? -1 : 0;
+}
+
+int fs_forward_trial(ed_fit_state *fs, const double *k, double *C, ed_err *err)
+{
+    int J = fs->J, n = fs->n, bad = 0;
+    double t0 = ed_now();
+    ed_err *errs = calloc((size_t)J, sizeof(ed_err));
+    if (!errs)
+        return ed_errf(err, "out of memory");
+#pragma omp parallel for schedule(dynamic) num_threads(fs->nthreads) reduction(+ : bad) if (J > 1)
+    for (int j = 0; j < J; j++) {
+        const ed_fit_opts *o = fs->o;
+        double eta = o->eta_opt ? eta_optimal(fs, j, k) : o->eta;
+        double *xt = fs->xt[j];
+        for (int i = 0; i < n; i++)
+            xt[i] = fs->x[j][i] + eta * (fs->x[j][i] - fs->xprev[j][i]);
+        int rc = forward_one(fs, j, k, xt, &errs[j]);
+        if (rc && eta > 0) {
+            /* the extrapolated start inverted a tet: start from x itself */
+            memcpy(xt, fs->x[j], sizeof(double) * (size_t)n);
+            eta = 0;
+            rc = forward_one(fs, j, k, xt, &errs[j]);
+        }
+        fs->eta_t[j] = eta;
+        fs->trial_ok[j] = rc == 0;
+        if (rc) {
+            bad++;
+            continue;
+        }
+        fs->misfit_t[j] = ed_misfit(&fs->sys->ds->samples[j], fs->sys->mesh->nv, xt, NULL);
+        if (!isfinite(fs->misfit_t[j]))
+            bad++;
+    }
+    fs->fwd_s += ed_now() - t0;
+    fs->factor_fresh = 0;
+    if (bad) {
+        for (int j = 0; j < J; j++)
+            if (errs[j].msg[0]) {
+                ed_log(2, "trial forward failed: %s", errs[j].msg);
+                break;
+            }
+        free(errs);
+        *C = NAN;
+        return 0;
+    }
+    free(errs);
+    double c = 0;
+    for (int j = 0; j < J; j++)
+        c += fs->misfit_t[j];
+    *C = c + ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k,
+                            NULL);
+    return 0;
+}
+
+void fs_accept(ed_fit_state *fs)
+{
+    for (int j = 0; j < fs->J; j++) {
+        double *t = fs->xprev[j];
+        fs->xprev[j] = fs->x[j];
+        fs->x[j] = fs->xt[j];
+        fs->xt[j] = t;
+        fs->misfit[j] = fs->misfit_t[j];
+        fs->eta[j] = fs->eta_t[j];
+    }
+    /* a Newton forward left its factor at the trial state, now accepted */
+    fs->factor_fresh = fs->o->forward == ED_FWD_NEWTON;
+}
+
+double fs_objective(ed_fit_state *fs, const double *k)
+{
+    double c = 0;
+    for (int j = 0; j < fs->J; j++)
+        c += fs->misfit[j];
+    return c + ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k,
+                              NULL);
+}
+
+double fs_residual_norm(const ed_fit_state *fs)
+{
+    double c = 0;
+    for (int j = 0; j < fs->J; j++)
+        c += fs->misfit[j];
+    return sqrt(2 * c);
+}
+
+int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
+{
+    int J = fs->J, nt = fs->nt, bad = 0, hard = 0;
+    const ed_fit_opts *o = fs->o;
+    double t0 = ed_now();
+    memset(fs->gk, 0, sizeof(double) * (size_t)nt * (size_t)fs->nthreads);
+    ed_err *errs = calloc((size_t)J, sizeof(ed_err));
+    double *vals = NULL;
+    if (!errs)
+        return ed_errf(err, "out of memory");
+    int refactor = o->adjoint == ED_ADJ_DIRECT && !fs->factor_fresh;
+#pragma omp parallel for schedule(dynamic) num_threads(fs->nthreads) reduction(+ : bad, hard) if (J > 1)
+    for (int j = 0; j < J; j++) {
+        const ed_system *sys = fs->sys;
+        double *x = fs->x[j];
+        double *r = fs->hv[j];
+        ed_misfit(&sys->ds->samples[j], sys->mesh->nv, x, r);
+        if (o->adjoint == ED_ADJ_DIRECT) {
+            if (refactor) {
+                double *v = malloc(sizeof(double) * (size_t)sys->pattern.nnz);
+                if (!v) {
+                    hard++;
+                    continue;
+                }
+                ed_system_hessian(sys, j, k, x, 0, v);
+                int fr = ed_direct_factorize(&fs->ex.dctx, &fs->ex.fac[j], v, 1, &errs[j]);
+                free(v);
+                if (fr < 0) {
+                    hard++;
+                    continue;
+                }
+            }
+            if (ed_direct_solve(&fs->ex.dctx, &fs->ex.fac[j], r, fs->lam[j], &errs[j])) {
+                hard++;
+                continue;
+            }
+        } else {
+            /* warm start a <- eta a (section 5.3) */
+            double eta = o->eta_opt ? fs->eta[j] : o->eta;
+            for (int i = 0; i < fs->n; i++)
+                fs->lam[j][i] *= eta;
+            ed_adjoint_stats ast;
+            double *hv = malloc(sizeof(double) * (size_t)fs->n);
+            int iters = o->exact ? o->cheb_max : fs->B;
+            double tol = o->exact ? o->cheb_tol : 0;
+            int rc = adjoint_chebyshev(sys, j, k, x, r, fs->lam[j], iters, tol, &fs->cp,
+                                       &fs->cw[j], hv, &ast, &errs[j]);
+            free(hv);
+            if (rc < 0) {
+                bad++;
+                continue;
+            }
+        }
+        int th = omp_get_thread_num();
+        ed_system_dgrad_dk_dot(sys, x, fs->lam[j], -1.0, fs->gk + (size_t)nt * th);
+    }
+    free(vals);
+    fs->adj_s += ed_now() - t0;
+    if (hard) {
+        for (int j = 0; j < J; j++)
+            if (errs[j].msg[0]) {
+                ed_errf(err, "%s", errs[j].msg);
+                break;
+            }
+        free(errs);
+        return -1;
+    }
+    free(errs);
+    for (int t = 0; t < nt; t++) {
+        double s = 0;
+        for (int h = 0; h < fs->nthreads; h++)
+            s += fs->gk[(size_t)nt * h + t];
+        g[t] = s;
+    }
+    ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k, g);
+    if (bad)
+        return 1;
+    for (int t = 0; t < nt; t++)
+        if (!isfinite(g[t]))
+            return 1;
+    return 0;
+}
+
+int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *misfit, ed_err *err)
+{
+    for (int j = 0; j < fs->J; j++)
+        memcpy(fs->ex.x[j], fs->x[j], sizeof(double) * (size_t)fs->n);
+    fs->ex.nopt.tol = fs->o->newton_tol;
+    double t0 = ed_now();
+    int rc = ed_eval_exact_run(&fs->ex, k, C, NULL, err);
+    fs->fwd_s += ed_now() - t0;
+    fs->factor_fresh = 0;
+    if (rc)
+        return -1;
+    double m = 0;
+    for (int j = 0; j < fs->J; j++)
+        m += fs->ex.misfit[j];
+    /* ed_eval_exact_run uses the dataset's tau; use the current one */
+    *C = m + ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k, NULL);
+    if (misfit)
+        *misfit = m;
+    return 0;
+}
+
+double fs_k_rel_err(const ed_fit_state *fs, const double *k)
+{
+    if (!fs->k_true)
+        return NAN;
+    double num = 0, den = 0;
+    for (int t = 0; t < fs->nt; t++) {
+        double d = k[t] - fs->k_true[t];
+        num += d * d;
+        den += fs->k_true[t] * fs->k_true[t];
+    }
+    return sqrt(num / den);
+}
+
+int fs_checkpoint_alloc(ed_fit_checkpoint *c, const ed_fit_state *fs, ed_err *err)
+{
+    memset(c, 0, sizeof *c);
+    c->J = fs->J;
+    c->n = fs->n;
+    c->x = alloc_rows(fs->J, fs->n, err);
+    c->xprev = alloc_rows(fs->J, fs->n, err);
+    c->lam = alloc_rows(fs->J, fs->n, err);
+    c->misfit = ed_calloc((size_t)fs->J, sizeof(double), err);
+    if (!c->x || !c->xprev || !c->lam || !c->misfit) {
+        fs_checkpoint_free(c);
+        return -1;
+    }
+    return 0;
+}
+
+void fs_checkpoint_save(ed_fit_checkpoint *c, const ed_fit_state *fs)
+{
+    size_t b = sizeof(double) * (size_t)fs->n;
+    for (int j = 0; j < fs->J; j++) {
+        memcpy(c->x[j], fs->x[j], b);
+        memcpy(c->xprev[j], fs->xprev[j], b);
+        memcpy(c->lam[j], fs->lam[j], b);
+        c->misfit[j] = fs->misfit[j];
+    }
+}
+
+void fs_checkpoint_restore(const ed_fit_checkpoint *c, ed_fit_state *fs)
+{
+    size_t b = sizeof(double) * (size_t)fs->n;
+    for (int j = 0; j < fs->J; j++) {
+        memcpy(fs->x[j], c->x[j], b);
+        memcpy(fs->xprev[j], c->xprev[j], b);
+        memcpy(fs->lam[j], c->lam[j], b);
+        fs->misfit[j] = c->misfit[j];
+    }
+    fs->factor_fresh = 0;
+}
+
+void fs_checkpoint_free(ed_fit_checkpoint *c)
+{
+    free_rows(c->x, c->J);
+    free_rows(c->xprev, c->J);
+    free_rows(c->lam, c->J);
+    free(c->misfit);
+    memset(c, 0, sizeof *c);
+}

@@ -1,0 +1,176 @@
+/* Algorithm 1: gradient descent with backtracking, the loose inexact Armijo
+ * condition (eq. 12), the watchdog with long-range backtracking, the dual
+ * step length, warm starts and tau3 continuation (paper section 5). */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fit_internal.h"
+#include "log.h"
+
+/* Scaled step: D_t = step_up where the update raises k (g_t < 0), else step. */
+static void take_step(int nt, const double *k, const double *g, double s, double s_up,
+                      double floor_k, double *kt)
+{
+    for (int t = 0; t < nt; t++) {
+        double st = g[t] < 0 ? s_up : s;
+        double v = k[t] - st * g[t];
+        kt[t] = v < floor_k ? floor_k : v;
+    }
+}
+
+/* g . (k - kt) = g . D g except where the floor clipped the step. */
+static double predicted_decrease(int nt, const double *k, const double *kt, const double *g)
+{
+    double s = 0;
+    for (int t = 0; t < nt; t++)
+        s += g[t] * (k[t] - kt[t]);
+    return s;
+}
+
+int fit_gd(ed_fit_run *R)
+{
+    ed_fit_state *fs = &R->fs;
+    const ed_fit_opts *o = R->o;
+    int nt = fs->nt;
+    double *k = R->k, *g = R->g, *kt = R->kt;
+    double ratio = o->dual_step ? o->dual_ratio : 1.0;
+    double floor_k = 0.01 * fs->sys->ds->kmin;
+    ed_err *err = R->err;
+
+    if (fs_gradient(fs, k, g, err) < 0)
+        return -1;
+    /* first step: the largest change of k is 10% of the largest k */
+    double s = o->step0;
+    if (!(s > 0)) {
+        double gm = 0, km = 0;
+        for (int t = 0; t < nt; t++) {
+            gm = fmax(gm, fabs(g[t]) * (g[t] < 0 ? ratio : 1.0));
+            km = fmax(km, fabs(k[t]));
+        }
+        s = gm > 0 ? 0.1 * km / gm : 1.0;
+    }
+    double s_cap = INFINITY;
+    if (!o->exact && o->gamma_auto)
+        fit_estimate_gamma(R, s, ratio, floor_k);
+    double gamma = o->exact ? 0 : R->gamma;
+
+    double C = fs_objective(fs, k);
+    ed_fit_checkpoint ck;
+    if (fs_checkpoint_alloc(&ck, fs, err))
+        return -1;
+    double *k_ck = malloc(sizeof(double) * (size_t)nt);
+    memcpy(k_ck, k, sizeof(double) * (size_t)nt);
+    fs_checkpoint_save(&ck, fs);
+    double misfit_ck = R->misfit_exact0, s_ck = s;
+    int it_ck = 0, rc = 0;
+
+    for (int it = 1; it <= o->iters; it++) {
+        fs->fwd_s = fs->adj_s = 0;
+        char event[64] = "";
+        fit_tau3_update(R, it, event, sizeof event);
+        C = fs_objective(fs, k);
+        double gn = 0;
+        for (int t = 0; t < nt; t++)
+            gn += g[t] * g[t];
+        gn = sqrt(gn);
+        double resid = fs_residual_norm(fs);
+        s = fmin(s * o->step_growth, s_cap);
+        int bt = 0, accepted = 0;
+        double Ct = NAN;
+        for (; bt <= o->max_backtracks; bt++) {
+            take_step(nt, k, g, s, s * ratio, floor_k, kt);
+            if (fs_forward_trial(fs, kt, &Ct, err))
+                goto fail;
+            double dec = predicted_decrease(nt, k, kt, g);
+            /* eq. 12 (gamma = 0 gives eq. 10/11) */
+            if (isfinite(Ct) && Ct < C - o->armijo * dec + gamma * gn * resid) {
+                accepted = 1;
+                break;
+            }
+            if (!isfinite(Ct))
+                R->res->nan_events++;
+            s *= o->beta;
+        }
+        int backtrack = 0;
+        if (accepted) {
+            fs_accept(fs);
+            memcpy(k, kt, sizeof(double) * (size_t)nt);
+            int gr = fs_gradient(fs, k, g, err);
+            if (gr < 0)
+                goto fail;
+            if (gr > 0) {
+                R->res->nan_events++;
+                backtrack = 1;
+                snprintf(event, sizeof event, "nan-adjoint");
+            }
+        } else {
+            backtrack = 1;
+            snprintf(event, sizeof event, "%s", o->exact ? "line-search-failed" : "nan-or-no-decrease");
+        }
+        if (backtrack && o->exact) {
+            snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
+                     "line search found no decrease (step %.3g)", s);
+            fit_emit_row(R, it, Ct, NAN, g, s, s * ratio, bt, event);
+            R->res->iters = it;
+            break;
+        }
+        double obj_exact = NAN;
+        if (!o->exact && !backtrack && (it - it_ck) >= o->P) {
+            /* watchdog: exact objective every P iterations */
+            double m;
+            if (fs_exact_objective(fs, k, &obj_exact, &m, err))
+                goto fail;
+            double C_ck = misfit_ck + fit_reg(R, k_ck);
+            if (obj_exact < C_ck) {
+                R->res->watchdog_passes++;
+                snprintf(event, sizeof event, "watchdog-pass");
+                fs_checkpoint_save(&ck, fs);
+                memcpy(k_ck, k, sizeof(double) * (size_t)nt);
+                misfit_ck = m;
+                s_ck = s;
+                it_ck = it;
+            } else {
+                backtrack = 1;
+                snprintf(event, sizeof event, "watchdog-backtrack");
+            }
+        }
+        if (backtrack && !o->exact) {
+            /* long-range backtracking: redo from the checkpoint with a smaller
+             * step and more inner iterations */
+            R->res->watchdog_backtracks++;
+            fs_checkpoint_restore(&ck, fs);
+            memcpy(k, k_ck, sizeof(double) * (size_t)nt);
+            if (fs_gradient(fs, k, g, err) < 0)
+                goto fail;
+            s_ck *= o->beta;
+            s = s_ck;
+            s_cap = s_ck;
+            fs->A = fs->A * 2 > o->A_max ? o->A_max : fs->A * 2;
+            fs->B = fs->B * 2 > o->B_max ? o->B_max : fs->B * 2;
+            it_ck = it;
+            if (strstr(event, "watchdog") == NULL)
+                snprintf(event, sizeof event, "backtrack-nan");
+            ed_log(1, "  watchdog: long-range backtrack at iteration %d; A=%d B=%d step=%.3g", it,
+                   fs->A, fs->B, s);
+        }
+        if (o->exact)
+            obj_exact = backtrack ? NAN : fs_objective(fs, k);
+        double C_now = fs_objective(fs, k);
+        if (fit_emit_row(R, it, C_now, obj_exact, g, s, s * ratio, bt, event)) {
+            R->res->iters = it;
+            snprintf(R->res->stop_reason, sizeof R->res->stop_reason, "stopped by the caller");
+            break;
+        }
+        R->res->iters = it;
+        if (fit_budget_done(R, obj_exact))
+            break;
+    }
+    goto done;
+fail:
+    rc = -1;
+done:
+    fs_checkpoint_free(&ck);
+    free(k_ck);
+    return rc;
+}

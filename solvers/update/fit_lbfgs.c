@@ -1,0 +1,214 @@
+/* L-BFGS update through libLBFGS's own API. The evaluate callback runs the
+ * method's forward and adjoint from the last accepted state; the progress
+ * callback logs the row and runs the watchdog. Inexact gradients can make
+ * libLBFGS stop (rounding error, line-search failure): the run then
+ * restarts from the current point until the budget ends. */
+#include <lbfgs.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fit_internal.h"
+#include "log.h"
+
+typedef struct {
+    ed_fit_run *R;
+    ed_fit_checkpoint acc;  /* last accepted state (evaluations start here) */
+    ed_fit_checkpoint wd;   /* watchdog checkpoint */
+    double *k_wd;
+    double misfit_wd;
+    int it_wd;
+    int it;                 /* global iteration count */
+    int watchdog_failed;
+    int budget_done;
+    int nan_seen;
+    double floor_k;
+} lbfgs_ctx;
+
+static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *k, lbfgsfloatval_t *g,
+                                const int n, const lbfgsfloatval_t step)
+{
+    (void)step;
+    lbfgs_ctx *c = inst;
+    ed_fit_run *R = c->R;
+    ed_fit_state *fs = &R->fs;
+    for (int t = 0; t < n; t++)
+        if (!(k[t] >= c->floor_k)) {
+            /* outside the physical range: reject this trial step */
+            for (int q = 0; q < n; q++)
+                g[q] = 0;
+            return INFINITY;
+        }
+    fs_checkpoint_restore(&c->acc, fs);
+    double C;
+    ed_err e;
+    if (fs_forward_trial(fs, k, &C, &e) || !isfinite(C)) {
+        c->nan_seen = 1;
+        R->res->nan_events++;
+        for (int q = 0; q < n; q++)
+            g[q] = 0;
+        return INFINITY;
+    }
+    fs_accept(fs);
+    int gr = fs_gradient(fs, k, g, &e);
+    if (gr != 0) {
+        c->nan_seen = 1;
+        R->res->nan_events++;
+        for (int q = 0; q < n; q++)
+            g[q] = 0;
+        return INFINITY;
+    }
+    return C;
+}
+
+static int progress(void *inst, const lbfgsfloatval_t *k, const lbfgsfloatval_t *g,
+                    const lbfgsfloatval_t fx, const lbfgsfloatval_t xnorm,
+                    const lbfgsfloatval_t gnorm, const lbfgsfloatval_t step, int n, int kk, int ls)
+{
+    (void)xnorm;
+    (void)gnorm;
+    (void)kk;
+    lbfgs_ctx *c = inst;
+    ed_fit_run *R = c->R;
+    ed_fit_state *fs = &R->fs;
+    const ed_fit_opts *o = R->o;
+    /* the last evaluation was at the accepted point */
+    fs_checkpoint_save(&c->acc, fs);
+    memcpy(R->k, k, sizeof(double) * (size_t)n);
+    memcpy(R->g, g, sizeof(double) * (size_t)n);
+    c->it++;
+    char event[64] = "";
+    double obj_exact = o->exact ? fx : NAN;
+    if (!o->exact && c->it - c->it_wd >= o->P) {
+        double m, Ce;
+        ed_err e;
+        if (fs_exact_objective(fs, R->k, &Ce, &m, &e) == 0) {
+            obj_exact = Ce;
+            if (Ce < c->misfit_wd + fit_reg(R, c->k_wd)) {
+                R->res->watchdog_passes++;
+                snprintf(event, sizeof event, "watchdog-pass");
+                fs_checkpoint_save(&c->wd, fs);
+                memcpy(c->k_wd, R->k, sizeof(double) * (size_t)n);
+                c->misfit_wd = m;
+                c->it_wd = c->it;
+            } else {
+                snprintf(event, sizeof event, "watchdog-backtrack");
+                c->watchdog_failed = 1;
+            }
+        } else {
+            snprintf(event, sizeof event, "watchdog-backtrack");
+            c->watchdog_failed = 1;
+        }
+    }
+    int stop = fit_emit_row(R, c->it, fx, obj_exact, g, step, step, ls > 0 ? ls - 1 : 0, event);
+    R->res->iters = c->it;
+    if (stop || c->watchdog_failed)
+        return 1;
+    if (c->it >= o->iters || fit_budget_done(R, obj_exact)) {
+        c->budget_done = 1;
+        return 1;
+    }
+    return 0;
+}
+
+int fit_lbfgs(ed_fit_run *R)
+{
+    ed_fit_state *fs = &R->fs;
+    const ed_fit_opts *o = R->o;
+    int nt = fs->nt, rc = 0;
+    lbfgs_ctx c;
+    memset(&c, 0, sizeof c);
+    c.R = R;
+    c.floor_k = 0.01 * fs->sys->ds->kmin;
+    c.misfit_wd = R->misfit_exact0;
+    if (fs_checkpoint_alloc(&c.acc, fs, R->err) || fs_checkpoint_alloc(&c.wd, fs, R->err))
+        return -1;
+    fs_checkpoint_save(&c.acc, fs);
+    fs_checkpoint_save(&c.wd, fs);
+    c.k_wd = malloc(sizeof(double) * (size_t)nt);
+    lbfgsfloatval_t *kv = lbfgs_malloc(nt);
+    if (!c.k_wd || !kv) {
+        rc = ed_errf(R->err, "out of memory");
+        goto done;
+    }
+    memcpy(c.k_wd, R->k, sizeof(double) * (size_t)nt);
+    if (!o->exact && o->gamma_auto) {
+        /* L-BFGS's line search uses the plain inexact objective; gamma is
+         * still estimated, for the record */
+        if (fs_gradient(fs, R->k, R->g, R->err) < 0) {
+            rc = -1;
+            goto done;
+        }
+        fit_estimate_gamma(R, 1e-3, 1.0, c.floor_k);
+        fs_checkpoint_restore(&c.acc, fs);
+    }
+    int stalls = 0;
+    while (!c.budget_done && !R->stop_requested && c.it < o->iters) {
+        lbfgs_parameter_t p;
+        lbfgs_parameter_init(&p);
+        p.m = o->lbfgs_m;
+        p.epsilon = 1e-10;
+        p.linesearch = LBFGS_LINESEARCH_BACKTRACKING_ARMIJO;
+        p.max_linesearch = o->max_backtracks + 20;
+        p.ftol = o->armijo;
+        memcpy(kv, R->k, sizeof(double) * (size_t)nt);
+        fs_checkpoint_restore(&c.acc, fs);
+        int it_before = c.it;
+        lbfgsfloatval_t fx;
+        c.watchdog_failed = 0;
+        int st = lbfgs(nt, kv, &fx, evaluate, progress, &c, &p);
+        /* continue from the last accepted point */
+        fs_checkpoint_restore(&c.acc, fs);
+        if (c.budget_done || R->stop_requested)
+            break;
+        if (st == LBFGS_SUCCESS || st == LBFGS_ALREADY_MINIMIZED) {
+            snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
+                     "L-BFGS converged (|g| small)");
+            break;
+        }
+        int progress_made = c.it > it_before;
+        if (c.watchdog_failed || (!o->exact && !progress_made && ++stalls >= 2)) {
+            if (o->exact)
+                break;
+            /* long-range backtracking to the watchdog checkpoint */
+            R->res->watchdog_backtracks++;
+            fs_checkpoint_restore(&c.wd, fs);
+            fs_checkpoint_save(&c.acc, fs);
+            memcpy(R->k, c.k_wd, sizeof(double) * (size_t)nt);
+            if (fs->A >= o->A_max && fs->B >= o->B_max) {
+                snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
+                         "watchdog: A and B at their caps without decrease");
+                break;
+            }
+            fs->A = fs->A * 2 > o->A_max ? o->A_max : fs->A * 2;
+            fs->B = fs->B * 2 > o->B_max ? o->B_max : fs->B * 2;
+            c.it_wd = c.it;
+            stalls = 0;
+            ed_log(1, "  watchdog: long-range backtrack at iteration %d; A=%d B=%d", c.it, fs->A,
+                   fs->B);
+            continue;
+        }
+        if (progress_made)
+            stalls = 0;
+        else if (o->exact && ++stalls >= 2) {
+            snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
+                     "L-BFGS line search found no decrease (status %d)", st);
+            break;
+        }
+        R->res->lbfgs_restarts++;
+        ed_log(1, "  L-BFGS stopped with status %d at iteration %d: restarting from the current "
+                  "point",
+               st, c.it);
+        if (R->have_pending) {
+            size_t l = strlen(R->pending.event);
+            snprintf(R->pending.event + l, sizeof R->pending.event - l, "%slbfgs-restart(%d)",
+                     l ? ";" : "", st);
+        }
+    }
+done:
+    lbfgs_free(kv);
+    free(c.k_wd);
+    fs_checkpoint_free(&c.acc);
+    fs_checkpoint_free(&c.wd);
+    return rc;
+}
