@@ -8,6 +8,7 @@
 #include "adjoint_chebyshev.h"
 #include "log.h"
 #include "objective.h"
+#include "warm_start.h"
 
 static double **alloc_rows(int J, int n, ed_err *err)
 {
@@ -127,40 +128,15 @@ int fs_initial_state(ed_fit_state *fs, const double *k, ed_err *err)
     return 0;
 }
 
-static double dot(int n, const double *a, const double *b)
-{
-    double s = 0;
-    for (int i = 0; i < n; i++)
-        s += a[i] * b[i];
-    return s;
-}
-
-/* Optimal eta of eq. 14 for sample j at parameters k: minimises
- * |eta J_x d + f(x)| with d = x - xprev, i.e. eta = -(H d . grad E)/(H d . H d). */
+/* Optimal eta of eq. 14, clamped to [0, eta0]. */
 static double eta_optimal(ed_fit_state *fs, int j, const double *k)
 {
-    int n = fs->n;
-    double *d = fs->xt[j], *hd = fs->hv[j];
-    double dd = 0;
-    for (int i = 0; i < n; i++) {
-        d[i] = fs->x[j][i] - fs->xprev[j][i];
-        dd += d[i] * d[i];
-    }
-    if (dd == 0)
-        return 0;
-    double *grad = fs->cw[j].g ? fs->cw[j].g : NULL;
-    double *tmp = NULL;
+    double *grad = fs->cw[j].g, *tmp = NULL;
     if (!grad)
-        grad = tmp = malloc(sizeof(double) * (size_t)n);
-    double E = ed_system_energy(fs->sys, j, k, fs->x[j], grad);
-    double eta = 0;
-    if (isfinite(E)) {
-        ed_system_hvp(fs->sys, j, k, fs->x[j], d, hd);
-        double num = -dot(n, hd, grad), den = dot(n, hd, hd);
-        eta = den > 0 ? num / den : 0;
-    }
+        grad = tmp = malloc(sizeof(double) * (size_t)fs->n);
+    double eta = ed_eta_linearized(fs->sys, j, k, fs->x[j], fs->xprev[j], fs->xt[j], fs->hv[j],
+                                   grad);
     free(tmp);
-    ed_log(3, "eta_optimal sample %d: %.4f", j, eta);
     if (!(eta > 0))
         eta = 0;
     return eta > fs->o->eta0 ? fs->o->eta0 : eta;
