@@ -31,5 +31,6 @@ int cmd_info(int argc, char **argv);
 int cmd_simulate(int argc, char **argv);
 int cmd_gradcheck(int argc, char **argv);
 int cmd_fit(int argc, char **argv);
+int cmd_plot(int argc, char **argv);
 
 #endif

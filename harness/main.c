@@ -1,5 +1,7 @@
 /* edbench: elastic parameter optimization harness. */
 #include <stdio.h>
+#include <stdlib.h>
+#include <unistd.h>
 #include <string.h>
 
 #include "cli.h"
@@ -13,12 +15,22 @@ static const char *usage =
     "  simulate DIR           exact forward solve of every sample, marker mismatch\n"
     "  gradcheck DIR          Taylor test of the adjoint gradient\n"
     "  fit DIR --method M -o RUN  fit the parameters (see 'edbench fit --help')\n"
+    "  plot RUN... -o FILE.png|pdf|svg  convergence figure (objective vs time and iteration)\n"
     "\n"
     "'edbench COMMAND --help' describes each command's options.\n"
     "Common options: -v (details of inner solves), -q (errors only).\n";
 
 int main(int argc, char **argv)
 {
+    /* OpenMP workers that busy-wait between the many short parallel loops
+     * steal the cores that CHOLMOD and the other samples need (measured 10x
+     * slower Chebyshev iterations on 2 cores). libgomp reads its policy
+     * before main, so set it and start again, once. */
+    if (!getenv("OMP_WAIT_POLICY")) {
+        setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+        execv("/proc/self/exe", argv);
+        /* if exec is impossible, carry on with the default policy */
+    }
     if (argc < 2 || strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0) {
         fputs(usage, argc < 2 ? stderr : stdout);
         return argc < 2 ? 2 : 0;
@@ -34,6 +46,8 @@ int main(int argc, char **argv)
         return cmd_info(argc - 1, argv + 1);
     if (strcmp(c, "simulate") == 0)
         return cmd_simulate(argc - 1, argv + 1);
+    if (strcmp(c, "plot") == 0)
+        return cmd_plot(argc - 1, argv + 1);
     if (strcmp(c, "fit") == 0)
         return cmd_fit(argc - 1, argv + 1);
     if (strcmp(c, "gradcheck") == 0)

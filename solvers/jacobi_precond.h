@@ -22,9 +22,9 @@ typedef struct {
     double mu_max; /* largest eigenvalue of D^-1 H found by the estimate */
 } ed_cheb_params;
 
-/* Estimates alpha and rho on sample j at (k, x): power iteration for the
- * largest eigenvalue of D^-1 H, then the decay rate of damped Jacobi on
- * H z = b (random b) over `iters` steps. */
+/* Estimates alpha = 2 / (mu_min + mu_max) and rho = (mu_max - mu_min) /
+ * (mu_max + mu_min) from the extreme eigenvalues of D^-1 H on sample j at
+ * (k, x), found by `iters` Lanczos steps (with a safety margin). */
 int ed_cheb_estimate(const ed_system *sys, int j, const double *k, const double *x, int iters,
                      ed_cheb_params *p, ed_err *err);
 
