@@ -94,11 +94,14 @@ int fit_emit_row(ed_fit_run *R, int it, double obj_inexact, double obj_exact, co
         write_row(R, &R->pending);
     R->pending = row;
     R->have_pending = 1;
-    if (ed_log_level >= 1 && (it <= 5 || it % 10 == 0 || (event && event[0])))
-        ed_log(1, "  iter %4d  t=%8.2fs  obj=%.6e%s  |g|=%.3e  step=%.3g  A=%d B=%d  "
-                  "k_err=%.4f %s",
-               it, row.time_s, obj_inexact, isnan(obj_exact) ? "" : " (exact)", row.grad_norm,
-               step, row.A, row.B, row.k_rel_err, row.event);
+    if (ed_log_level >= 1 && (it <= 5 || it % 10 == 0 || (event && event[0]))) {
+        char ex[48] = "";
+        if (!isnan(obj_exact))
+            snprintf(ex, sizeof ex, " exact=%.6e", obj_exact);
+        ed_log(1, "  iter %4d  t=%8.2fs  obj=%.6e%s  |g|=%.3e  step=%.3g  A=%d B=%d  k_err=%.4f %s",
+               it, row.time_s, obj_inexact, ex, row.grad_norm, step, row.A, row.B, row.k_rel_err,
+               row.event);
+    }
     return R->stop_requested;
 }
 
@@ -169,6 +172,12 @@ void fit_estimate_gamma(ed_fit_run *R, double s, double ratio, double floor_k)
     fs->fwd_s = fs->adj_s = 0;
 }
 
+void fit_mark_verified(ed_fit_run *R, const double *k, double m)
+{
+    memcpy(R->k_best, k, sizeof(double) * (size_t)R->fs.nt);
+    R->misfit_best = m;
+}
+
 int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *k_true,
            const ed_fit_callbacks *cb, ed_fit_result *res, ed_err *err)
 {
@@ -188,9 +197,11 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
         omp_set_num_threads(o->threads);
     R.g = calloc((size_t)nt, sizeof(double));
     R.kt = calloc((size_t)nt, sizeof(double));
-    if (!R.g || !R.kt) {
+    R.k_best = calloc((size_t)nt, sizeof(double));
+    if (!R.g || !R.kt || !R.k_best) {
         free(R.g);
         free(R.kt);
+        free(R.k_best);
         return ed_errf(err, "out of memory");
     }
     R.t_start = ed_now();
@@ -209,6 +220,7 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     for (int j = 0; j < R.fs.J; j++)
         m0 += R.fs.misfit[j];
     R.misfit_exact0 = m0;
+    fit_mark_verified(&R, k, m0);
     double C0 = fs_objective(&R.fs, k);
     res->obj_exact_initial = C0;
     res->k_rel_err_initial = fs_k_rel_err(&R.fs, k);
@@ -221,7 +233,23 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     /* exact objective at the end (not timed: scoring only) */
     double Cend;
     ed_err e2;
-    if (fs_exact_objective(&R.fs, k, &Cend, NULL, &e2) == 0) {
+    int ok = fs_exact_objective(&R.fs, k, &Cend, NULL, &e2) == 0;
+    if (!o->exact && (!ok || Cend > (R.misfit_best + fit_reg(&R, R.k_best)) * (1 + 1e-9))) {
+        /* an inexact run that the budget stopped between watchdog checks may
+         * end worse than its last verified point: return that point */
+        memcpy(k, R.k_best, sizeof(double) * (size_t)nt);
+        ok = fs_exact_objective(&R.fs, k, &Cend, NULL, &e2) == 0;
+        if (R.have_pending) {
+            size_t l = strlen(R.pending.event);
+            snprintf(R.pending.event + l, sizeof R.pending.event - l, "%srestored-checkpoint",
+                     l ? ";" : "");
+            R.pending.k_rel_err = fs_k_rel_err(&R.fs, k);
+            R.pending.obj_inexact = NAN;
+        }
+        ed_log(1, "fit: the last point was not better than the last verified one: returning "
+                  "that");
+    }
+    if (ok) {
         res->obj_exact_final = Cend;
         if (R.have_pending) {
             R.pending.obj_exact = Cend;
@@ -244,5 +272,6 @@ out:
     fs_free(&R.fs);
     free(R.g);
     free(R.kt);
+    free(R.k_best);
     return rc;
 }

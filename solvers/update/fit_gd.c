@@ -128,6 +128,7 @@ int fit_gd(ed_fit_run *R)
                 fs_checkpoint_save(&ck, fs);
                 memcpy(k_ck, k, sizeof(double) * (size_t)nt);
                 misfit_ck = m;
+                fit_mark_verified(R, k, m);
                 s_ck = s;
                 it_ck = it;
             } else {

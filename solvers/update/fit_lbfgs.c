@@ -90,6 +90,7 @@ static int progress(void *inst, const lbfgsfloatval_t *k, const lbfgsfloatval_t 
                 fs_checkpoint_save(&c->wd, fs);
                 memcpy(c->k_wd, R->k, sizeof(double) * (size_t)n);
                 c->misfit_wd = m;
+                fit_mark_verified(R, R->k, m);
                 c->it_wd = c->it;
             } else {
                 snprintf(event, sizeof event, "watchdog-backtrack");
