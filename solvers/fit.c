@@ -127,7 +127,7 @@ int fit_tau3_update(ed_fit_run *R, int it, char *event, size_t n)
     if (!(o->tau3_start > 1) || o->tau3_every <= 0)
         return 0;
     double f = o->tau3_start * pow(0.1, (double)(it / o->tau3_every));
-    double tau = R->tau3_final * (f > 1 ? f : 1);
+    double tau = R->tau3_final * (f > 1 + 1e-9 ? f : 1);
     if (tau == R->fs.reg.tau3)
         return 0;
     /* replace the R3 part of the gradient */

@@ -22,6 +22,7 @@ typedef struct {
     int watchdog_failed;
     int budget_done;
     int nan_seen;
+    int tau3_changed;
     double floor_k;
 } lbfgs_ctx;
 
@@ -78,6 +79,9 @@ static int progress(void *inst, const lbfgsfloatval_t *k, const lbfgsfloatval_t 
     memcpy(R->g, g, sizeof(double) * (size_t)n);
     c->it++;
     char event[64] = "";
+    /* tau3 continuation changes the objective: restart L-BFGS afterwards */
+    if (fit_tau3_update(R, c->it, event, sizeof event))
+        c->tau3_changed = 1;
     double obj_exact = o->exact ? fx : NAN;
     if (!o->exact && c->it - c->it_wd >= o->P) {
         double m, Ce;
@@ -103,7 +107,7 @@ static int progress(void *inst, const lbfgsfloatval_t *k, const lbfgsfloatval_t 
     }
     int stop = fit_emit_row(R, c->it, fx, obj_exact, g, step, step, ls > 0 ? ls - 1 : 0, event);
     R->res->iters = c->it;
-    if (stop || c->watchdog_failed)
+    if (stop || c->watchdog_failed || c->tau3_changed)
         return 1;
     if (c->it >= o->iters || fit_budget_done(R, obj_exact)) {
         c->budget_done = 1;
@@ -157,11 +161,17 @@ int fit_lbfgs(ed_fit_run *R)
         int it_before = c.it;
         lbfgsfloatval_t fx;
         c.watchdog_failed = 0;
+        c.tau3_changed = 0;
         int st = lbfgs(nt, kv, &fx, evaluate, progress, &c, &p);
         /* continue from the last accepted point */
         fs_checkpoint_restore(&c.acc, fs);
         if (c.budget_done || R->stop_requested)
             break;
+        if (c.tau3_changed && !c.watchdog_failed) {
+            /* the checkpoint's objective uses the new tau3 through fit_reg */
+            stalls = 0;
+            continue;
+        }
         if (st == LBFGS_SUCCESS || st == LBFGS_ALREADY_MINIMIZED) {
             snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
                      "L-BFGS converged (|g| small)");
