@@ -5,6 +5,7 @@
 #include <string.h>
 
 #include "cli.h"
+#include "comm.h"
 #include "fit.h"
 #include "log.h"
 #include "methods.h"
@@ -15,30 +16,31 @@ static void help(void)
     printf("usage: edbench fit DATASET --method NAME -o RUN [options]\n"
            "\nmethods (a forward solver, an adjoint solver and an update rule each):\n");
     ed_method_print_table(stdout);
-    printf("\noptions:\n"
-           "  --lbfgs             L-BFGS (libLBFGS) instead of gradient descent\n"
-           "  --forward newton|chebyshev, --adjoint direct|chebyshev, --update gd|lbfgs\n"
-           "                      override a part of the method\n"
-           "  --A N, --B N        inner forward/adjoint iterations of inexact methods\n"
-           "                      (default: 1 Newton step or 256 Chebyshev iterations; B 256)\n"
-           "  --P N               watchdog period (default 32)\n"
-           "  --eta 0|0.9|1|opt   warm-start decay factor (default opt, eq. 14, in [0, 0.9])\n"
-           "  --dual-step on|off  larger step where k increases (default on)\n"
-           "  --dual-ratio R      step_up / step (default 1.5)\n"
-           "  --gamma G|auto      looseness of the inexact Armijo condition, eq. 12 (default auto)\n"
-           "  --iters N           outer iteration budget (default 200)\n"
-           "  --time-limit S      wall-clock budget in seconds (default none)\n"
-           "  --target C          stop once the exact objective is <= C\n"
-           "  --threads T         OpenMP threads (default: all cores)\n"
-           "  --step0 S           first step length (default: largest change 10%% of k)\n"
-           "  --newton-tol T      exact Newton tolerance (default 1e-10)\n"
-           "  --cheb-tol T        exact Chebyshev tolerance (default 1e-7)\n"
-           "  --rho R             Chebyshev spectral radius (default: estimated)\n"
-           "  --tau3-start F      tau3 continuation: start at F * tau3 (default 1: off)\n"
-           "  --tau3-every N      ... and divide by 10 every N iterations (default 50)\n"
-           "  --k FILE            start from these parameters (default: the dataset's k0)\n"
-           "  --force             replace RUN if it exists\n"
-           "Writes RUN/meta.json, iterations.csv (row by row), summary.json, k.txt, k.vtk.\n");
+    printf(
+        "\noptions:\n"
+        "  --lbfgs             L-BFGS (libLBFGS) instead of gradient descent\n"
+        "  --forward newton|chebyshev, --adjoint direct|chebyshev, --update gd|lbfgs\n"
+        "                      override a part of the method\n"
+        "  --A N, --B N        inner forward/adjoint iterations of inexact methods\n"
+        "                      (default: 1 Newton step or 256 Chebyshev iterations; B 256)\n"
+        "  --P N               watchdog period (default 32)\n"
+        "  --eta 0|0.9|1|opt   warm-start decay factor (default opt, eq. 14, in [0, 0.9])\n"
+        "  --dual-step on|off  larger step where k increases (default on)\n"
+        "  --dual-ratio R      step_up / step (default 1.5)\n"
+        "  --gamma G|auto      looseness of the inexact Armijo condition, eq. 12 (default auto)\n"
+        "  --iters N           outer iteration budget (default 200)\n"
+        "  --time-limit S      wall-clock budget in seconds (default none)\n"
+        "  --target C          stop once the exact objective is <= C\n"
+        "  --threads T         OpenMP threads (default: all cores)\n"
+        "  --step0 S           first step length (default: largest change 10%% of k)\n"
+        "  --newton-tol T      exact Newton tolerance (default 1e-10)\n"
+        "  --cheb-tol T        exact Chebyshev tolerance (default 1e-7)\n"
+        "  --rho R             Chebyshev spectral radius (default: estimated)\n"
+        "  --tau3-start F      tau3 continuation: start at F * tau3 (default 1: off)\n"
+        "  --tau3-every N      ... and divide by 10 every N iterations (default 50)\n"
+        "  --k FILE            start from these parameters (default: the dataset's k0)\n"
+        "  --force             replace RUN if it exists\n"
+        "Writes RUN/meta.json, iterations.csv (row by row), summary.json, k.txt, k.vtk.\n");
 }
 
 static int on_row(void *ctx, const ed_fit_row *row)
@@ -75,7 +77,8 @@ int cmd_fit(int argc, char **argv)
             ed_arg_double(&a, "--cheb-tol", &ctol, 1e-16, 1e-1) ||
             ed_arg_double(&a, "--rho", &rho, 0.01, 0.999999) ||
             ed_arg_double(&a, "--tau3-start", &tau3_start, 1, 1e12) ||
-            ed_arg_int(&a, "--tau3-every", &tau3_every, 1, 1 << 20) || ed_arg_str(&a, "--k", &kfile))
+            ed_arg_int(&a, "--tau3-every", &tau3_every, 1, 1 << 20) ||
+            ed_arg_str(&a, "--k", &kfile))
             continue;
         if (ed_arg_flag(&a, "--lbfgs")) {
             lbfgs = 1;
@@ -178,7 +181,9 @@ int cmd_fit(int argc, char **argv)
     ed_dataset ds;
     ed_err err = {{0}};
     if (ed_dataset_load(dir, &ds, &err)) {
-        fprintf(stderr, "edbench: %s\n", err.msg);
+        /* every rank reads the same files and fails alike: one message */
+        if (ed_comm_rank() == 0)
+            fprintf(stderr, "edbench: %s\n", err.msg);
         return 1;
     }
     int nt = ds.mesh.nt, rc = 1;
@@ -194,29 +199,54 @@ int cmd_fit(int argc, char **argv)
     if (tr < 0)
         goto out;
     const double *k_true = tr == 0 ? kt : NULL;
+    int rank = ed_comm_rank(), nranks = ed_comm_size();
+    char split[4096] = "";
+    if (nranks > 1) {
+        if (nranks > ds.nsamples) {
+            ed_errf(&err, "%d MPI ranks for %d samples: use at most one rank per sample", nranks,
+                    ds.nsamples);
+            goto out;
+        }
+        /* record the split: rank r owns samples r, r + R, r + 2R, ... */
+        size_t l =
+            (size_t)snprintf(split, sizeof split, "{\"ranks\": %d, \"samples_of_rank\": [", nranks);
+        for (int r = 0; r < nranks && l < sizeof split - 64; r++) {
+            l += (size_t)snprintf(split + l, sizeof split - l, "%s[", r ? ", " : "");
+            for (int j = r; j < ds.nsamples && l < sizeof split - 32; j += nranks)
+                l += (size_t)snprintf(split + l, sizeof split - l, "%s%d", j > r ? ", " : "", j);
+            l += (size_t)snprintf(split + l, sizeof split - l, "]");
+        }
+        snprintf(split + l, sizeof split - l, "]}");
+        ed_dataset_keep_samples(&ds, rank, nranks);
+    }
     if (ed_system_init(&sys, &ds, 1, &err))
         goto out;
-    if (ed_run_open(&rf, out, force, &err))
+    sys.distributed = nranks > 1;
+    sys.sample_first = rank;
+    sys.sample_stride = nranks;
+    if (rank == 0 && ed_run_open(&rf, out, force, &err))
         goto out;
-    if (ed_run_write_meta(out, argc + 1, argv - 1, mname, &o, &ds, NULL, &err))
+    if (rank == 0 &&
+        ed_run_write_meta(out, argc + 1, argv - 1, mname, &o, &ds, split[0] ? split : NULL, &err))
         goto out;
-    ed_log(1, "fit: %s on %s (%d tets, %d samples): forward=%s adjoint=%s update=%s %s", mname,
-           dir, nt, ds.nsamples, ed_forward_name(o.forward), ed_adjoint_name(o.adjoint),
+    ed_log(1, "fit: %s on %s (%d tets, %d samples): forward=%s adjoint=%s update=%s %s", mname, dir,
+           nt, ds.nsamples, ed_forward_name(o.forward), ed_adjoint_name(o.adjoint),
            ed_update_name(o.update), o.exact ? "exact" : "inexact");
-    ed_fit_callbacks cb = {&rf, on_row};
+    ed_fit_callbacks cb = {&rf, rank == 0 ? on_row : NULL};
     ed_fit_result res;
     if (ed_fit(&sys, &o, k, k_true, &cb, &res, &err))
         goto out;
-    if (ed_run_write_summary(out, mname, &res, &ds, &err) ||
-        ed_run_write_k(out, &ds, k, k_true, &err))
+    if (rank == 0 && (ed_run_write_summary(out, mname, &res, &ds, &err) ||
+                      ed_run_write_k(out, &ds, k, k_true, &err)))
         goto out;
-    ed_log(1, "fit: %d iterations in %.2f s (%s); exact objective %.6e -> %.6e, k_rel_err %.4f -> "
-              "%.4f",
+    ed_log(1,
+           "fit: %d iterations in %.2f s (%s); exact objective %.6e -> %.6e, k_rel_err %.4f -> "
+           "%.4f",
            res.iters, res.time_s, res.stop_reason, res.obj_exact_initial, res.obj_exact_final,
            res.k_rel_err_initial, res.k_rel_err_final);
     rc = 0;
 out:
-    if (rc)
+    if (rc && ed_comm_rank() == 0)
         fprintf(stderr, "edbench: fit: %s\n", err.msg);
     ed_run_close(&rf);
     if (sys.ds)

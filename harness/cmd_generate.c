@@ -55,8 +55,8 @@ static int fill_markers(ed_dataset *ds, const double *k_true, double noise, unsi
                 *worst_res = ev.fst[j].rel_res;
             for (int q = 0; q < s->nmarker; q++)
                 for (int i = 0; i < 3; i++)
-                    s->marker[3 * q + i] =
-                        ev.x[j][3 * s->marker_v[q] + i] + (noise > 0 ? noise * ed_rng_normal(&rng) : 0);
+                    s->marker[3 * q + i] = ev.x[j][3 * s->marker_v[q] + i] +
+                                           (noise > 0 ? noise * ed_rng_normal(&rng) : 0);
             ed_log(1, "generate: sample %d: %d Newton steps, residual %.2e, %.2f s", j,
                    ev.fst[j].iters, ev.fst[j].rel_res, ev.fst[j].time_s);
         }

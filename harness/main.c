@@ -1,10 +1,11 @@
 /* edbench: elastic parameter optimization harness. */
 #include <stdio.h>
 #include <stdlib.h>
-#include <unistd.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "cli.h"
+#include "comm.h"
 
 static const char *usage =
     "usage: edbench COMMAND [options]\n"
@@ -19,6 +20,8 @@ static const char *usage =
     "\n"
     "'edbench COMMAND --help' describes each command's options.\n"
     "Common options: -v (details of inner solves), -q (errors only).\n";
+
+static int run_command(const char *c, int argc, char **argv);
 
 int main(int argc, char **argv)
 {
@@ -39,7 +42,15 @@ int main(int argc, char **argv)
         printf("edbench %s\n", EDBENCH_GIT_COMMIT);
         return 0;
     }
+    ed_comm_init(&argc, &argv);
     const char *c = argv[1];
+    int rc = run_command(c, argc, argv);
+    ed_comm_finalize();
+    return rc;
+}
+
+static int run_command(const char *c, int argc, char **argv)
+{
     if (strcmp(c, "generate") == 0)
         return cmd_generate(argc - 1, argv + 1);
     if (strcmp(c, "info") == 0)

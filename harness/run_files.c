@@ -207,8 +207,9 @@ int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method
     json_object_set_new(op, "newton_tol", json_real(o->newton_tol));
     json_object_set_new(op, "cheb_tol", json_real(o->cheb_tol));
     json_object_set_new(op, "rho", o->rho > 0 ? json_real(o->rho) : json_string("auto"));
-    json_object_set_new(op, "tau", json_pack("{sfsfsf}", "tau1", ds->reg.tau1, "tau2", ds->reg.tau2,
-                                             "tau3", ds->reg.tau3));
+    json_object_set_new(
+        op, "tau",
+        json_pack("{sfsfsf}", "tau1", ds->reg.tau1, "tau2", ds->reg.tau2, "tau3", ds->reg.tau3));
     json_object_set_new(op, "tau3_start", json_real(o->tau3_start));
     json_object_set_new(op, "tau3_every", json_integer(o->tau3_every));
     json_object_set_new(op, "lbfgs_m", json_integer(o->lbfgs_m));

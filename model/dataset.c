@@ -192,8 +192,8 @@ int ed_sample_write(const char *path, const ed_sample *s, ed_err *err)
                 s->force[3 * q + 1], s->force[3 * q + 2]);
     fprintf(f, "springs %d\n", s->nspring);
     for (int q = 0; q < s->nspring; q++)
-        fprintf(f, "%d %.17g %.17g %.17g %.17g\n", s->spring_v[q] + s->index_base,
-                s->anchor[3 * q], s->anchor[3 * q + 1], s->anchor[3 * q + 2], s->stiffness[q]);
+        fprintf(f, "%d %.17g %.17g %.17g %.17g\n", s->spring_v[q] + s->index_base, s->anchor[3 * q],
+                s->anchor[3 * q + 1], s->anchor[3 * q + 2], s->stiffness[q]);
     fprintf(f, "markers %d\n", s->nmarker);
     for (int q = 0; q < s->nmarker; q++)
         fprintf(f, "%d %.17g %.17g %.17g\n", s->marker_v[q] + s->index_base, s->marker[3 * q],
@@ -513,12 +513,14 @@ int ed_dataset_write(const char *dir, const ed_dataset *ds, ed_err *err)
         }
         json_object_set_new(root, "k_initial", json_string("k0.txt"));
     }
-    json_object_set_new(root, "regularization", json_pack("{sfsfsf}", "tau1", ds->reg.tau1, "tau2",
-                                                          ds->reg.tau2, "tau3", ds->reg.tau3));
+    json_object_set_new(
+        root, "regularization",
+        json_pack("{sfsfsf}", "tau1", ds->reg.tau1, "tau2", ds->reg.tau2, "tau3", ds->reg.tau3));
     if (ds->noise >= 0)
         json_object_set_new(root, "noise", json_real(ds->noise));
-    json_object_set_new(root, "units", json_pack("{ssss}", "length", ds->units_length, "stiffness",
-                                                 ds->units_stiffness));
+    json_object_set_new(
+        root, "units",
+        json_pack("{ssss}", "length", ds->units_length, "stiffness", ds->units_stiffness));
     json_object_set_new(root, "samples", json_integer(ds->nsamples));
     snprintf(path, sizeof path, "%s/problem.json", dir);
     ed_atomic_file af;
@@ -543,4 +545,17 @@ int ed_dataset_read_truth(const ed_dataset *ds, double *k_true, ed_err *err)
         return 1;
     fclose(f);
     return ed_read_k(path, ds->mesh.nt, k_true, err) ? -1 : 0;
+}
+
+int ed_dataset_keep_samples(ed_dataset *ds, int rank, int size)
+{
+    int kept = 0;
+    for (int j = 0; j < ds->nsamples; j++) {
+        if (j % size == rank)
+            ds->samples[kept++] = ds->samples[j];
+        else
+            ed_sample_free(&ds->samples[j]);
+    }
+    ds->nsamples = kept;
+    return kept;
 }

@@ -9,16 +9,16 @@
 
 typedef struct {
     int nforce;
-    int *force_v;      /* vertex per force */
-    double *force;     /* 3*nforce */
+    int *force_v;  /* vertex per force */
+    double *force; /* 3*nforce */
     int nspring;
     int *spring_v;
     double *anchor;    /* 3*nspring */
     double *stiffness; /* nspring */
     int nmarker;
     int *marker_v;
-    double *marker;    /* observed positions, 3*nmarker */
-    int index_base;    /* vertex numbering of the file (mesh.node's first index) */
+    double *marker; /* observed positions, 3*nmarker */
+    int index_base; /* vertex numbering of the file (mesh.node's first index) */
 } ed_sample;
 
 typedef struct {
@@ -32,12 +32,12 @@ typedef struct {
     ed_material mat;
     int nsamples;
     ed_sample *samples;
-    double gravity[3];  /* acceleration */
-    double density;     /* mass per rest volume; body force = density*g*vmass */
-    double kmin, kmax;  /* R2 range, also SQP bounds */
-    double *k0;         /* initial k, nt */
+    double gravity[3]; /* acceleration */
+    double density;    /* mass per rest volume; body force = density*g*vmass */
+    double kmin, kmax; /* R2 range, also SQP bounds */
+    double *k0;        /* initial k, nt */
     ed_reg reg;
-    double noise;       /* declared marker noise sigma, or -1 when unknown */
+    double noise; /* declared marker noise sigma, or -1 when unknown */
     char units_length[32], units_stiffness[32];
 } ed_dataset;
 
@@ -55,6 +55,10 @@ void ed_sample_free(ed_sample *s);
 /* Reads one value per tet ("k.txt": one number a line, '#' comments). */
 int ed_read_k(const char *path, int nt, double *k, ed_err *err);
 int ed_write_k(const char *path, int nt, const double *k, ed_err *err);
+
+/* Keeps only the samples j with j % size == rank (samples across MPI
+ * ranks; the split is deterministic). Returns the count kept. */
+int ed_dataset_keep_samples(ed_dataset *ds, int rank, int size);
 
 /* Reads DIR/truth/k.txt; returns 1 if absent (k untouched), 0 if read, -1 on error. */
 int ed_dataset_read_truth(const ed_dataset *ds, double *k_true, ed_err *err);

@@ -8,12 +8,12 @@
 #include "mesh.h"
 
 typedef struct {
-    int n;        /* 3*nv */
+    int n; /* 3*nv */
     int nnz;
-    int *colptr;  /* n+1 */
-    int *rowind;  /* nnz */
-    int *tetmap;  /* 144*nt: index into values, -1 for entries below the diagonal */
-    int *diag;    /* n: index of each diagonal entry */
+    int *colptr; /* n+1 */
+    int *rowind; /* nnz */
+    int *tetmap; /* 144*nt: index into values, -1 for entries below the diagonal */
+    int *diag;   /* n: index of each diagonal entry */
 } ed_hess_pattern;
 
 int ed_hess_pattern_build(const ed_mesh *m, ed_hess_pattern *p, ed_err *err);

@@ -5,10 +5,10 @@
 #include "err.h"
 
 typedef struct {
-    int nv;     /* vertices */
-    int nt;     /* tetrahedra */
-    double *X;  /* rest positions, 3*nv */
-    int *tet;   /* 4*nt vertex indices (0-based), positively oriented */
+    int nv;         /* vertices */
+    int nt;         /* tetrahedra */
+    double *X;      /* rest positions, 3*nv */
+    int *tet;       /* 4*nt vertex indices (0-based), positively oriented */
     int index_base; /* first index used by the source file (0 or 1); sample files use it too */
 
     /* Derived by ed_mesh_prepare(). */

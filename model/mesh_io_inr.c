@@ -151,8 +151,7 @@ int ed_read_inr(const char *path, ed_image *im, ed_err *err)
                 }
             } else if (!strcmp(k, "VX") || !strcmp(k, "VY") || !strcmp(k, "VZ")) {
                 if (!parse_pos_double(v, &vox[k[1] - 'X'])) {
-                    ed_errf(err, "%s:%d: bad %s=\"%s\" (need a positive number)", path, line, k,
-                            v);
+                    ed_errf(err, "%s:%d: bad %s=\"%s\" (need a positive number)", path, line, k, v);
                     goto done;
                 }
             } else if (!strcmp(k, "TYPE")) {
@@ -171,7 +170,8 @@ int ed_read_inr(const char *path, ed_image *im, ed_err *err)
                 long b = strtol(v, &e2, 10);
                 while (*e2 == ' ')
                     e2++;
-                if (e2 == v || strncmp(e2, "bits", 4) || (b != 8 && b != 16 && b != 32 && b != 64)) {
+                if (e2 == v || strncmp(e2, "bits", 4) ||
+                    (b != 8 && b != 16 && b != 32 && b != 64)) {
                     ed_errf(err, "%s:%d: bad PIXSIZE=\"%s\" (need 8, 16, 32 or 64 bits)", path,
                             line, v);
                     goto done;
@@ -214,7 +214,10 @@ int ed_read_inr(const char *path, ed_image *im, ed_err *err)
     }
     if ((is_float && bits != 32 && bits != 64) || (!is_float && bits != 8 && bits != 16)) {
         ed_errf(err, "%s:%d: unsupported combination TYPE=%s PIXSIZE=%d bits", path, line,
-                is_float ? "float" : is_signed ? "signed fixed" : "unsigned fixed", bits);
+                is_float    ? "float"
+                : is_signed ? "signed fixed"
+                            : "unsigned fixed",
+                bits);
         goto done;
     }
     if (little < 0) {

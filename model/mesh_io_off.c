@@ -31,8 +31,8 @@ typedef struct {
     const char *path;
     char *buf;
     size_t len, pos;
-    int line;       /* number of the current line (1-based) */
-    char *cur;      /* current line, comment stripped, NUL-terminated */
+    int line;  /* number of the current line (1-based) */
+    char *cur; /* current line, comment stripped, NUL-terminated */
 } off_reader;
 
 /* Advances to the next line that has a token; returns 0 at end of file. */
@@ -193,8 +193,8 @@ int ed_read_off(const char *path, ed_surface *s, ed_err *err)
     }
     for (long i = 0; i < nf; i++) {
         if (!next_line(&r)) {
-            ed_errf(err, "%s:%d: unexpected end of file: expected %ld faces, got %ld", path,
-                    r.line, nf, i);
+            ed_errf(err, "%s:%d: unexpected end of file: expected %ld faces, got %ld", path, r.line,
+                    nf, i);
             goto done;
         }
         p = r.cur;

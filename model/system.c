@@ -13,6 +13,7 @@ int ed_system_init(ed_system *sys, const ed_dataset *ds, int build_pattern, ed_e
     sys->mesh = &ds->mesh;
     sys->nsamples = ds->nsamples;
     sys->n = 3 * ds->mesh.nv;
+    sys->sample_stride = 1;
     sys->fext = ed_calloc((size_t)ds->nsamples, sizeof(double *), err);
     sys->fext_norm = ed_calloc((size_t)ds->nsamples, sizeof(double), err);
     if (!sys->fext || !sys->fext_norm)
@@ -70,8 +71,7 @@ static inline void gather(const ed_mesh *m, int t, const double *x, double *xs)
     }
 }
 
-double ed_system_energy(const ed_system *sys, int j, const double *k, const double *x,
-                        double *grad)
+double ed_system_energy(const ed_system *sys, int j, const double *k, const double *x, double *grad)
 {
     const ed_mesh *m = sys->mesh;
     const ed_material *mat = &sys->ds->mat;

@@ -13,12 +13,17 @@ typedef struct {
     const ed_dataset *ds;
     const ed_mesh *mesh;
     int nsamples;
-    int n;              /* 3*nv */
-    double **fext;      /* per sample: declared forces + gravity, 3*nv */
-    double *fext_norm;  /* per sample */
+    int n;             /* 3*nv */
+    double **fext;     /* per sample: declared forces + gravity, 3*nv */
+    double *fext_norm; /* per sample */
     ed_hess_pattern pattern;
     int have_pattern;
+    int distributed; /* samples are split across MPI ranks: sums go through solvers/comm.h */
+    int sample_first, sample_stride; /* local sample j is the dataset's first + j * stride */
 } ed_system;
+
+/* The dataset's number of local sample j, for messages. */
+#define ED_SAMPLE_ID(sys, j) ((sys)->sample_first + (j) * (sys)->sample_stride)
 
 int ed_system_init(ed_system *sys, const ed_dataset *ds, int build_pattern, ed_err *err);
 void ed_system_free(ed_system *sys);

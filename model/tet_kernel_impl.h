@@ -9,8 +9,8 @@ ED_HD void ED_FN(ed_k_deformation)(const ED_REAL *xs, const ED_REAL *Bm, ED_REAL
             Ds[3 * i + c] = xs[3 * (c + 1) + i] - xs[i];
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++)
-            F[3 * i + j] = Ds[3 * i + 0] * Bm[0 + j] + Ds[3 * i + 1] * Bm[3 + j] +
-                           Ds[3 * i + 2] * Bm[6 + j];
+            F[3 * i + j] =
+                Ds[3 * i + 0] * Bm[0 + j] + Ds[3 * i + 1] * Bm[3 + j] + Ds[3 * i + 2] * Bm[6 + j];
 }
 
 /* dF for vertex displacements dxs[12] (same map as F, linear). */
@@ -163,8 +163,9 @@ ED_HD void ED_FN(ed_k_scatter_stress)(const ED_REAL *P, const ED_REAL *Bm, ED_RE
     for (int i = 0; i < 3; i++) {
         ED_REAL s0 = 0;
         for (int a = 1; a < 4; a++) {
-            ED_REAL s = vol * (P[3 * i + 0] * Bm[3 * (a - 1) + 0] + P[3 * i + 1] * Bm[3 * (a - 1) + 1] +
-                               P[3 * i + 2] * Bm[3 * (a - 1) + 2]);
+            ED_REAL s =
+                vol * (P[3 * i + 0] * Bm[3 * (a - 1) + 0] + P[3 * i + 1] * Bm[3 * (a - 1) + 1] +
+                       P[3 * i + 2] * Bm[3 * (a - 1) + 2]);
             out[3 * a + i] = s;
             s0 += s;
         }

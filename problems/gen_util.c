@@ -115,8 +115,9 @@ int ed_gen_extract(const ed_gen_cache *c, const char *member, char *path, size_t
         return 0;
     const char *archive = ed_gen_archive();
     if (!ed_gen_file_exists(archive))
-        return ed_errf(err, "%s: mesh archive not found (install libcgal-demo, or set "
-                            "EDBENCH_CGAL_DATA)",
+        return ed_errf(err,
+                       "%s: mesh archive not found (install libcgal-demo, or set "
+                       "EDBENCH_CGAL_DATA)",
                        archive);
 
     char tmpdir[4200];
@@ -156,8 +157,7 @@ int ed_gen_extract(const ed_gen_cache *c, const char *member, char *path, size_t
             fclose(lf);
         }
         line[strcspn(line, "\n")] = '\0';
-        ed_errf(err, "%s: extracting %s failed%s%s", archive, member, line[0] ? ": " : "",
-                line);
+        ed_errf(err, "%s: extracting %s failed%s%s", archive, member, line[0] ? ": " : "", line);
         goto done;
     }
     if (rename(outp, path) != 0) {
@@ -239,7 +239,8 @@ int ed_gen_lattice(const int n[3], const double origin[3], const double h[3],
             }
     /* The six axis orders; odd ones get their last two corners swapped so
      * every tet has positive volume. */
-    static const int perm[6][3] = {{0, 1, 2}, {1, 2, 0}, {2, 0, 1}, {0, 2, 1}, {2, 1, 0}, {1, 0, 2}};
+    static const int perm[6][3] = {{0, 1, 2}, {1, 2, 0}, {2, 0, 1},
+                                   {0, 2, 1}, {2, 1, 0}, {1, 0, 2}};
     size_t t = 0;
     for (size_t k = 0; k < n2; k++)
         for (size_t j = 0; j < n1; j++)
@@ -366,8 +367,8 @@ static double dist2(const double *a, const double *b)
     return dx * dx + dy * dy + dz * dz;
 }
 
-void ed_gen_pick_spread(const ed_mesh *m, const int *cand, int ncand, int n, int tries,
-                        ed_rng *rng, int *out)
+void ed_gen_pick_spread(const ed_mesh *m, const int *cand, int ncand, int n, int tries, ed_rng *rng,
+                        int *out)
 {
     for (int i = 0; i < n; i++) {
         int best = -1;
@@ -399,41 +400,6 @@ void ed_gen_pick_spread(const ed_mesh *m, const int *cand, int ncand, int n, int
         }
         out[i] = best;
     }
-}
-
-double ed_gen_ray_depth(const ed_mesh *m, int v, const double dir[3])
-{
-    const double *o = m->X + 3 * (size_t)v;
-    double best = INFINITY;
-    for (size_t f = 0; f < (size_t)m->nsurf_tri; f++) {
-        const int *tv = m->surf_tri + 3 * f;
-        if (tv[0] == v || tv[1] == v || tv[2] == v)
-            continue;
-        /* Moller-Trumbore */
-        const double *a = m->X + 3 * (size_t)tv[0], *b = m->X + 3 * (size_t)tv[1],
-                     *c = m->X + 3 * (size_t)tv[2];
-        double e1[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
-        double e2[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
-        double p[3] = {dir[1] * e2[2] - dir[2] * e2[1], dir[2] * e2[0] - dir[0] * e2[2],
-                       dir[0] * e2[1] - dir[1] * e2[0]};
-        double det = e1[0] * p[0] + e1[1] * p[1] + e1[2] * p[2];
-        if (fabs(det) < 1e-300)
-            continue;
-        double inv = 1 / det;
-        double s[3] = {o[0] - a[0], o[1] - a[1], o[2] - a[2]};
-        double u = (s[0] * p[0] + s[1] * p[1] + s[2] * p[2]) * inv;
-        if (u < 0 || u > 1)
-            continue;
-        double q[3] = {s[1] * e1[2] - s[2] * e1[1], s[2] * e1[0] - s[0] * e1[2],
-                       s[0] * e1[1] - s[1] * e1[0]};
-        double w = (dir[0] * q[0] + dir[1] * q[1] + dir[2] * q[2]) * inv;
-        if (w < 0 || u + w > 1)
-            continue;
-        double t = (e2[0] * q[0] + e2[1] * q[1] + e2[2] * q[2]) * inv;
-        if (t > 0 && t < best)
-            best = t;
-    }
-    return best;
 }
 
 /* ---- samples ------------------------------------------------------------ */

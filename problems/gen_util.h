@@ -68,13 +68,8 @@ int ed_gen_markers(const ed_mesh *m, int want, ed_rng *rng, int **mv, int *n, ed
 /* Picks n distinct vertices from cand[0..ncand) spread apart by best-candidate
  * sampling: each pick is the one of `tries` random candidates farthest from
  * the picks so far. Needs n <= ncand. */
-void ed_gen_pick_spread(const ed_mesh *m, const int *cand, int ncand, int n, int tries,
-                        ed_rng *rng, int *out);
-
-/* Distance from vertex v along dir (unit) to the first boundary triangle
- * of m not incident to v (INFINITY if none): the body's thickness behind a
- * surface vertex when dir is the inward normal. */
-double ed_gen_ray_depth(const ed_mesh *m, int v, const double dir[3]);
+void ed_gen_pick_spread(const ed_mesh *m, const int *cand, int ncand, int n, int tries, ed_rng *rng,
+                        int *out);
 
 /* ---- samples ------------------------------------------------------------ */
 /* Copies the marker vertices into s (observed positions zeroed). */

@@ -28,8 +28,7 @@
 #define CUBE_BLOCK_HI 0.7
 #define CUBE_PULL 0.3 /* total force / (mu * face area) */
 
-int ed_problem_cube(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char **info,
-                    ed_err *err)
+int ed_problem_cube(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char **info, ed_err *err)
 {
     memset(ds, 0, sizeof *ds);
     *k_true = NULL;

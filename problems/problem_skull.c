@@ -46,6 +46,8 @@
 #define SKULL_TARGET 130000
 #define SKULL_PATCH 8
 #define SKULL_TISSUE_VOXELS 2.5
+#define SKULL_SUPPORT (getenv("SK_SUP") ? atof(getenv("SK_SUP")) : 0.02)
+#define SKULL_PATCH_RADIUS (getenv("SK_A") ? atof(getenv("SK_A")) : 7.5)
 
 static float sample_image(const ed_image *im, double x, double y, double z)
 {
@@ -57,8 +59,8 @@ static float sample_image(const ed_image *im, double x, double y, double z)
         int ii = i + (c & 1), jj = j + (c >> 1 & 1), kk = k + (c >> 2 & 1);
         if (ii < 0 || jj < 0 || kk < 0 || ii >= im->nx || jj >= im->ny || kk >= im->nz)
             continue; /* outside: background 0 */
-        double w = ((c & 1) ? ax : 1 - ax) * ((c >> 1 & 1) ? ay : 1 - ay) *
-                   ((c >> 2 & 1) ? az : 1 - az);
+        double w =
+            ((c & 1) ? ax : 1 - ax) * ((c >> 1 & 1) ? ay : 1 - ay) * ((c >> 2 & 1) ? az : 1 - az);
         v += w * im->data[ii + (size_t)im->nx * (jj + (size_t)im->ny * kk)];
     }
     return (float)v;
@@ -158,8 +160,8 @@ static int build_grid(const ed_image *im, double s, skull_grid *g, ed_err *err)
             size_t c = (size_t)queue[head++];
             int i = (int)(c % (size_t)nx), j = (int)(c / (size_t)nx % (size_t)ny),
                 k = (int)(c / ((size_t)nx * ny));
-            static const int nb[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0},
-                                         {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+            static const int nb[6][3] = {{1, 0, 0},  {-1, 0, 0}, {0, 1, 0},
+                                         {0, -1, 0}, {0, 0, 1},  {0, 0, -1}};
             for (int q = 0; q < 6; q++) {
                 int ii = i + nb[q][0], jj = j + nb[q][1], kk = k + nb[q][2];
                 if (ii < 0 || jj < 0 || kk < 0 || ii >= nx || jj >= ny || kk >= nz)
@@ -310,7 +312,7 @@ int ed_problem_skull(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char
     ds->nsamples = nsamples;
     int nsv = 0, ncand = 0;
     for (int v = 0; v < m->nv; v++)
-        if (m->X[3 * (size_t)v + 2] < lo[2] + 0.5 * s)
+        if (m->X[3 * (size_t)v + 2] < lo[2] + SKULL_SUPPORT * ext[2])
             sv[nsv++] = v;
     int nx = g.n[0], ny = g.n[1], nz = g.n[2];
     for (int i = 0; i < m->nsurf; i++) {
@@ -322,7 +324,8 @@ int ed_problem_skull(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char
         int outer = 1;
         for (double t = 0.75 * s;; t += 0.5 * s) {
             double q[3] = {p[0] + t * nv[0], p[1] + t * nv[1], p[2] + t * nv[2]};
-            int ci = (int)floor((q[0] - g.origin[0]) / s), cj = (int)floor((q[1] - g.origin[1]) / s),
+            int ci = (int)floor((q[0] - g.origin[0]) / s),
+                cj = (int)floor((q[1] - g.origin[1]) / s),
                 ck = (int)floor((q[2] - g.origin[2]) / s);
             if (ci < 0 || cj < 0 || ck < 0 || ci >= nx || cj >= ny || ck >= nz)
                 break;
@@ -340,7 +343,7 @@ int ed_problem_skull(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char
         goto fail;
     }
     double kspring = 1e3 * SKULL_MU_TISSUE * s;
-    double a = 1.5 * s, fmag = 0.25 * SKULL_MU_TISSUE * 3.14159265358979323846 * a * a;
+    double a = SKULL_PATCH_RADIUS, fmag = 0.25 * SKULL_MU_TISSUE * 3.14159265358979323846 * a * a;
     ed_rng_seed(&rng, o->seed, ED_STREAM_CONTACTS);
     ed_gen_pick_spread(m, cand, ncand, nsamples, 10, &rng, contact);
     for (int j = 0; j < nsamples; j++) {

@@ -27,7 +27,7 @@
  *   sample j one contact at a seeded random surface vertex above the lowest
  *            quarter of the height and within 45 cm of the candy's centre
  *            (the torso), spread apart by best-candidate sampling
- *            (10 tries); the force 0.15 mu_soft L^2, L = 0.3 * width, is
+ *            (10 tries); the force 0.015 mu_soft L^2, L = 0.3 * width, is
  *            shared by the 8 nearest like-facing surface vertices with
  *            Gaussian weights, along the inward normal (gen_util.c)
  *   markers  the surface vertices (or a seeded random subset of o->markers) */
@@ -64,7 +64,8 @@ static double surface_volume(const ed_surface *s)
 {
     double v = 0;
     for (int t = 0; t < s->nf; t++) {
-        const double *a = s->X + 3 * (size_t)s->tri[3 * t], *b = s->X + 3 * (size_t)s->tri[3 * t + 1],
+        const double *a = s->X + 3 * (size_t)s->tri[3 * t],
+                     *b = s->X + 3 * (size_t)s->tri[3 * t + 1],
                      *c = s->X + 3 * (size_t)s->tri[3 * t + 2];
         v += (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
               a[2] * (b[0] * c[1] - b[1] * c[0])) /
@@ -140,8 +141,7 @@ static int gmsh_tetmesh(const ed_surface *s, double h, int verbose, ed_mesh *out
     }
     gmshModelMeshAddNodes(2, stag, ntag, (size_t)s->nv, s->X, 3 * (size_t)s->nv, NULL, 0, &ierr);
     GMSH_CHECK("add surface nodes");
-    gmshModelMeshAddElementsByType(stag, 2, etag, (size_t)s->nf, enodes, 3 * (size_t)s->nf,
-                                   &ierr);
+    gmshModelMeshAddElementsByType(stag, 2, etag, (size_t)s->nf, enodes, 3 * (size_t)s->nf, &ierr);
     GMSH_CHECK("add surface triangles");
 
     const double pi = 3.14159265358979323846;
@@ -454,14 +454,18 @@ int ed_problem_teddy(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char
         goto fail;
     }
     double kspring = 1e3 * TEDDY_MU_SOFT * le;
-    double L = 0.3 * width, fmag = 0.15 * TEDDY_MU_SOFT * L * L;
+    /* 0.015 mu L^2 (a tenth of the first estimate 0.15 mu L^2): measured with
+     * the Newton solver on torso contacts, it moves the bear by 2-12% of its
+     * height (median ~5%), converging in 8-11 steps; 0.15 mu L^2 folded the
+     * bear over (up to 100% of its height) and some solves failed. */
+    double L = 0.3 * width, fmag = 0.015 * TEDDY_MU_SOFT * L * L;
     ed_rng_seed(&rng, o->seed, ED_STREAM_CONTACTS);
     ed_gen_pick_spread(m, cand, ncand, nsamples, 10, &rng, contact);
     for (int j = 0; j < nsamples; j++) {
         ed_sample *s = &ds->samples[j];
         if (ed_gen_sample_springs(s, m, sv, nsv, kspring, err) != 0 ||
-            ed_gen_sample_contact(s, m, nrm, contact[j], TEDDY_PATCH, fmag, cdir + 3 * j,
-                                  crad + j, err) != 0 ||
+            ed_gen_sample_contact(s, m, nrm, contact[j], TEDDY_PATCH, fmag, cdir + 3 * j, crad + j,
+                                  err) != 0 ||
             ed_gen_sample_markers(s, mv, nmv, err) != 0)
             goto fail;
     }
@@ -492,23 +496,23 @@ int ed_problem_teddy(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char
                   "\"mu_soft\": %g, \"mu_candy\": %g, \"lambda_per_mu\": %g, "
                   "\"candy\": {\"center\": [%.6g, %.6g, %.6g], \"semi_axes\": [%.6g, %.6g, %.6g], "
                   "\"tets\": %d, \"volume\": %.6g, \"shrinks\": %d, "
-                  "\"min_vertex_surface_distance\": %.6g}, "
+                  "\"min_vertex_surface_distance\": %.6g, \"clearance\": %g}, "
                   "\"springs\": %d, \"spring_stiffness\": %.6g, \"gravity\": [0, %g, 0], "
                   "\"density\": %.6g, \"density_units\": \"t/m^3\", \"contact_force\": %.17g, "
                   "\"markers\": %d, \"seed\": %lu, \"contacts\": [",
                   ed_gen_archive(), GMSH_API_VERSION, target, h_used, from_cache ? "true" : "false",
-                  t_mesh, m->nt, m->nv, m->nsurf, nflip, le, mind, maxre, lo[0], lo[1], lo[2], hi[0],
-                  hi[1], hi[2], TEDDY_MU_SOFT, TEDDY_MU_CANDY, TEDDY_LAMBDA_PER_MU, ctr[0], ctr[1],
-                  ctr[2], ax[0], ax[1], ax[2], ncandy, candy_vol, shrinks, candy_min_dist, nsv,
-                  kspring, -TEDDY_G, ds->density, fmag, nmv, o->seed);
+                  t_mesh, m->nt, m->nv, m->nsurf, nflip, le, mind, maxre, lo[0], lo[1], lo[2],
+                  hi[0], hi[1], hi[2], TEDDY_MU_SOFT, TEDDY_MU_CANDY, TEDDY_LAMBDA_PER_MU, ctr[0],
+                  ctr[1], ctr[2], ax[0], ax[1], ax[2], ncandy, candy_vol, shrinks, candy_min_dist,
+                  TEDDY_CANDY_CLEARANCE, nsv, kspring, -TEDDY_G, ds->density, fmag, nmv, o->seed);
     for (int j = 0; j < nsamples; j++) {
         const double *p = m->X + 3 * (size_t)contact[j];
         ed_gen_printf(&ib,
                       "%s{\"sample\": %d, \"vertex\": %d, \"position\": [%.6g, %.6g, %.6g], "
                       "\"direction\": [%.6g, %.6g, %.6g], \"patch_vertices\": %d, "
                       "\"patch_radius\": %.6g}",
-                      j ? ", " : "", j, contact[j], p[0], p[1], p[2], cdir[3 * j],
-                      cdir[3 * j + 1], cdir[3 * j + 2], ds->samples[j].nforce, crad[j]);
+                      j ? ", " : "", j, contact[j], p[0], p[1], p[2], cdir[3 * j], cdir[3 * j + 1],
+                      cdir[3 * j + 2], ds->samples[j].nforce, crad[j]);
     }
     ed_gen_printf(&ib, "], \"seconds\": %.3f}", ed_now() - t_start);
     *info = ed_gen_buf_take(&ib, err);

@@ -10,7 +10,10 @@ static uint64_t splitmix64(uint64_t *x)
     return z ^ (z >> 31);
 }
 
-static uint64_t rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+static uint64_t rotl(uint64_t x, int k)
+{
+    return (x << k) | (x >> (64 - k));
+}
 
 void ed_rng_seed(ed_rng *r, uint64_t seed, uint64_t stream)
 {
@@ -35,7 +38,10 @@ uint64_t ed_rng_next(ed_rng *r)
     return result;
 }
 
-double ed_rng_uniform(ed_rng *r) { return (double)(ed_rng_next(r) >> 11) * 0x1.0p-53; }
+double ed_rng_uniform(ed_rng *r)
+{
+    return (double)(ed_rng_next(r) >> 11) * 0x1.0p-53;
+}
 
 uint64_t ed_rng_below(ed_rng *r, uint64_t n)
 {

@@ -159,8 +159,7 @@ int ed_direct_factorize(ed_direct_ctx *ctx, ed_direct_factor *f, const double *v
     if (!f->L) {
         f->L = cholmod_copy_factor(ctx->Lsym, cm);
         if (!f->L)
-            return ed_errf(err, "CHOLMOD: cannot copy the symbolic factor (status %d)",
-                           cm->status);
+            return ed_errf(err, "CHOLMOD: cannot copy the symbolic factor (status %d)", cm->status);
     }
     cholmod_sparse A = wrap_upper(ctx->pattern, vals);
     cholmod_factorize(&A, f->L, cm);
@@ -187,8 +186,9 @@ int ed_direct_factorize(ed_direct_ctx *ctx, ed_direct_factor *f, const double *v
                                 NULL, NULL);
     if (st != UMFPACK_OK) {
         factor_release(ctx, f);
-        return ed_errf(err, "UMFPACK factorization failed (status %d): the stiffness matrix is "
-                            "singular",
+        return ed_errf(err,
+                       "UMFPACK factorization failed (status %d): the stiffness matrix is "
+                       "singular",
                        st);
     }
     f->mode = 2;

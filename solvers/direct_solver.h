@@ -13,18 +13,18 @@
 typedef struct {
     const ed_hess_pattern *pattern;
     int nthreads;
-    cholmod_common *cm;     /* one per OpenMP thread */
-    cholmod_factor *Lsym;   /* symbolic analysis, shared template */
+    cholmod_common *cm;   /* one per OpenMP thread */
+    cholmod_factor *Lsym; /* symbolic analysis, shared template */
     double analyze_s;
 } ed_direct_ctx;
 
 typedef struct {
     cholmod_factor *L; /* numeric Cholesky, or NULL */
     void *umf_symbolic, *umf_numeric;
-    int *umf_p, *umf_i;  /* full (both triangles) pattern for UMFPACK */
+    int *umf_p, *umf_i; /* full (both triangles) pattern for UMFPACK */
     double *umf_x;
-    int mode;            /* 0: none, 1: Cholesky, 2: LU */
-    double factor_s;     /* time of the last factorization */
+    int mode;        /* 0: none, 1: Cholesky, 2: LU */
+    double factor_s; /* time of the last factorization */
 } ed_direct_factor;
 
 int ed_direct_init(ed_direct_ctx *ctx, const ed_hess_pattern *p, int nthreads, ed_err *err);

@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "comm.h"
 #include "log.h"
 #include "objective.h"
 
@@ -80,7 +81,9 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
         return ed_errf(err, "out of memory evaluating the objective");
     }
     double t0 = ed_now();
-#pragma omp parallel for schedule(dynamic) num_threads(ev->nthreads) reduction(| : failed) if (J > 1)
+#pragma omp parallel for schedule(dynamic) num_threads(ev->nthreads)                               \
+    reduction(|                                                                                    \
+              : failed) if (J > 1)
     for (int j = 0; j < J; j++) {
         double *x = ev->x[j];
         double *xsave = NULL;
@@ -105,9 +108,10 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
         }
         free(xsave);
         if (rc > 0)
-            ed_errf(&errs[j], "sample %d: Newton did not reach relative residual %.1e in %d steps "
-                              "(at %.3g)",
-                    j, ev->nopt.tol, ev->nopt.max_iter, ev->fst[j].rel_res);
+            ed_errf(&errs[j],
+                    "sample %d: Newton did not reach relative residual %.1e in %d steps "
+                    "(at %.3g)",
+                    ED_SAMPLE_ID(sys, j), ev->nopt.tol, ev->nopt.max_iter, ev->fst[j].rel_res);
         fwd_t[j] = ed_now() - ta;
         if (rc != 0) {
             failed |= 1;
@@ -141,7 +145,10 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
                 break;
             }
         rc = -1;
-    } else {
+    }
+    if (sys->distributed)
+        rc = ed_comm_agree(rc, err);
+    if (!rc) {
         double c = 0;
         for (int j = 0; j < J; j++)
             c += ev->misfit[j];
@@ -153,6 +160,12 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
                 grad[t] = s;
             }
         }
+        if (sys->distributed) {
+            ed_comm_sum(&c, 1);
+            if (grad)
+                ed_comm_sum(grad, nt);
+        }
+        ev->misfit_total = c;
         c += ed_regularizer(sys->mesh, &ds->reg, ds->kmin, ds->kmax, k, grad);
         *C = c;
         if (!isfinite(c))

@@ -15,10 +15,11 @@ typedef struct {
     double **x;            /* per sample state, warm start for the next call */
     double **lam;          /* per sample H^-1 S^T(Sx-y) (the paper's adjoint a = -lam) */
     ed_newton_opts nopt;
-    ed_forward_stats *fst; /* per sample, from the last call */
-    double *misfit;        /* per sample 1/2|Sx-y|^2 */
+    ed_forward_stats *fst;       /* per sample, from the last call */
+    double *misfit;              /* per sample 1/2|Sx-y|^2 */
+    double misfit_total;         /* summed over all samples (and ranks) */
     double forward_s, adjoint_s; /* wall time of the last call's parts */
-    int warm;              /* start from the stored x (1) or from rest (0) */
+    int warm;                    /* start from the stored x (1) or from rest (0) */
     int nthreads;
 } ed_eval_exact;
 

@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "comm.h"
 #include "fit_internal.h"
 #include "log.h"
 #include "objective.h"
@@ -80,10 +81,12 @@ int fit_emit_row(ed_fit_run *R, int it, double obj_inexact, double obj_exact, co
     if (fs->o->exact) {
         row.A = row.B = 0;
     }
-    double eta = 0;
+    double eta[2] = {0, fs->J};
     for (int j = 0; j < fs->J; j++)
-        eta += fs->o->eta_opt ? fs->eta[j] : fs->o->eta;
-    row.eta = fs->J ? eta / fs->J : 0;
+        eta[0] += fs->o->eta_opt ? fs->eta[j] : fs->o->eta;
+    if (fs->sys->distributed)
+        ed_comm_sum(eta, 2);
+    row.eta = eta[1] > 0 ? eta[0] / eta[1] : 0;
     row.backtracks = backtracks;
     row.k_rel_err = fs_k_rel_err(fs, R->k);
     row.forward_s = fs->fwd_s;
@@ -114,8 +117,7 @@ int fit_budget_done(ed_fit_run *R, double obj_exact)
         return 1;
     }
     if (o->target > 0 && isfinite(obj_exact) && obj_exact <= o->target) {
-        snprintf(R->res->stop_reason, sizeof R->res->stop_reason, "target %.3e reached",
-                 o->target);
+        snprintf(R->res->stop_reason, sizeof R->res->stop_reason, "target %.3e reached", o->target);
         return 1;
     }
     return 0;
@@ -216,9 +218,7 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     /* x(0) = X(k(0)) (Algorithm 1, line 1) */
     if (fs_initial_state(&R.fs, k, err))
         goto out;
-    double m0 = 0;
-    for (int j = 0; j < R.fs.J; j++)
-        m0 += R.fs.misfit[j];
+    double m0 = fs_misfit_total(&R.fs);
     R.misfit_exact0 = m0;
     fit_mark_verified(&R, k, m0);
     double C0 = fs_objective(&R.fs, k);

@@ -14,31 +14,31 @@
 
 typedef struct {
     int forward, adjoint, update, exact; /* composition (methods.h) */
-    int A, B;              /* inexact inner iterations (0: the solver's default) */
-    int A_max, B_max;      /* cap when the watchdog grows them */
-    int P;                 /* watchdog period (inexact) */
-    double eta;            /* warm-start decay factor, used when !eta_opt */
-    int eta_opt;           /* eq. 14, clamped to [0, eta0] */
+    int A, B;                            /* inexact inner iterations (0: the solver's default) */
+    int A_max, B_max;                    /* cap when the watchdog grows them */
+    int P;                               /* watchdog period (inexact) */
+    double eta;                          /* warm-start decay factor, used when !eta_opt */
+    int eta_opt;                         /* eq. 14, clamped to [0, eta0] */
     double eta0;
-    int dual_step;         /* larger step where k increases */
-    double dual_ratio;     /* step_up / step */
-    double gamma;          /* looseness of eq. 12 (inexact) */
-    int gamma_auto;        /* estimate gamma in a pre-computation (section 5.2) */
-    double armijo;         /* alpha of eqs. 10-12 */
-    double beta;           /* backtracking factor */
-    double step_growth;    /* next iteration starts from step * growth */
-    double step0;          /* 0: auto (largest first change 10% of k) */
+    int dual_step;      /* larger step where k increases */
+    double dual_ratio;  /* step_up / step */
+    double gamma;       /* looseness of eq. 12 (inexact) */
+    int gamma_auto;     /* estimate gamma in a pre-computation (section 5.2) */
+    double armijo;      /* alpha of eqs. 10-12 */
+    double beta;        /* backtracking factor */
+    double step_growth; /* next iteration starts from step * growth */
+    double step0;       /* 0: auto (largest first change 10% of k) */
     int max_backtracks;
-    int iters;             /* outer iteration budget */
-    double time_limit;     /* seconds, 0: none */
-    double target;         /* stop when the exact objective is <= target (0: off) */
+    int iters;         /* outer iteration budget */
+    double time_limit; /* seconds, 0: none */
+    double target;     /* stop when the exact objective is <= target (0: off) */
     int threads;
-    double newton_tol;     /* exact Newton, also the watchdog's exact solve */
-    double cheb_tol;       /* exact Chebyshev forward/adjoint tolerance */
-    int cheb_max;          /* iteration cap of an exact Chebyshev solve */
-    double rho;            /* Chebyshev spectral radius, 0: estimate */
-    double tau3_start;     /* tau3 continuation: start at tau3 * tau3_start ... */
-    int tau3_every;        /* ... and divide by 10 every tau3_every iterations */
+    double newton_tol; /* exact Newton, also the watchdog's exact solve */
+    double cheb_tol;   /* exact Chebyshev forward/adjoint tolerance */
+    int cheb_max;      /* iteration cap of an exact Chebyshev solve */
+    double rho;        /* Chebyshev spectral radius, 0: estimate */
+    double tau3_start; /* tau3 continuation: start at tau3 * tau3_start ... */
+    int tau3_every;    /* ... and divide by 10 every tau3_every iterations */
     int lbfgs_m;
     unsigned long seed;
 } ed_fit_opts;

@@ -19,8 +19,8 @@ typedef struct {
     ed_fit_row pending; /* rows go out one behind, so the last gets obj_exact */
     int have_pending;
     int stop_requested;
-    double *k_best;        /* last point whose exact objective was verified (inexact runs) */
-    double misfit_best;    /* its exact misfit */
+    double *k_best;     /* last point whose exact objective was verified (inexact runs) */
+    double misfit_best; /* its exact misfit */
 } ed_fit_run;
 
 /* Records k as the last verified point with exact misfit m. */

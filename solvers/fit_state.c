@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "adjoint_chebyshev.h"
+#include "comm.h"
 #include "log.h"
 #include "objective.h"
 #include "warm_start.h"
@@ -73,8 +74,21 @@ int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const 
             if (ed_cheb_work_init(&fs->cw[j], sys->mesh->nv, err))
                 goto fail;
         /* Chebyshev parameters from sample 0 at rest and k0 */
-        if (ed_cheb_estimate(sys, 0, k0, sys->mesh->X, 200, &fs->cp, err))
+        int est = J > 0 ? ed_cheb_estimate(sys, 0, k0, sys->mesh->X, 200, &fs->cp, err) : 0;
+        if (sys->distributed)
+            est = ed_comm_agree(est, err);
+        if (est)
             goto fail;
+        if (sys->distributed) {
+            /* every rank uses rank 0's estimate (its first sample is sample 0) */
+            double v[3] = {fs->cp.alpha, fs->cp.rho, fs->cp.mu_max};
+            if (ed_comm_rank() != 0)
+                v[0] = v[1] = v[2] = 0;
+            ed_comm_sum(v, 3);
+            fs->cp.alpha = v[0];
+            fs->cp.rho = v[1];
+            fs->cp.mu_max = v[2];
+        }
         if (o->rho > 0)
             fs->cp.rho = o->rho;
     }
@@ -134,8 +148,8 @@ static double eta_optimal(ed_fit_state *fs, int j, const double *k)
     double *grad = fs->cw[j].g, *tmp = NULL;
     if (!grad)
         grad = tmp = malloc(sizeof(double) * (size_t)fs->n);
-    double eta = ed_eta_linearized(fs->sys, j, k, fs->x[j], fs->xprev[j], fs->xt[j], fs->hv[j],
-                                   grad);
+    double eta =
+        ed_eta_linearized(fs->sys, j, k, fs->x[j], fs->xprev[j], fs->xt[j], fs->hv[j], grad);
     free(tmp);
     if (!(eta > 0))
         eta = 0;
@@ -151,11 +165,11 @@ static int forward_one(ed_fit_state *fs, int j, const double *k, double *x, ed_e
         no.tol = o->newton_tol;
         no.fixed_steps = o->exact ? 0 : fs->A;
         no.factor_at_end = o->adjoint == ED_ADJ_DIRECT;
-        int rc = forward_newton_cholmod(fs->sys, &fs->ex.dctx, &fs->ex.fac[j], j, k, x, &no, &st,
-                                        err);
+        int rc =
+            forward_newton_cholmod(fs->sys, &fs->ex.dctx, &fs->ex.fac[j], j, k, x, &no, &st, err);
         if (rc > 0)
-            return ed_errf(err, "sample %d: Newton did not converge (residual %.3g)", j,
-                           st.rel_res);
+            return ed_errf(err, "sample %d: Newton did not converge (residual %.3g)",
+                           ED_SAMPLE_ID(fs->sys, j), st.rel_res);
         return rc;
     }
     int iters = o->exact ? o->cheb_max : fs->A;
@@ -200,7 +214,12 @@ int fs_forward_trial(ed_fit_state *fs, const double *k, double *C, ed_err *err)
     }
     fs->fwd_s += ed_now() - t0;
     fs->factor_fresh = 0;
-    if (bad) {
+    double c[2] = {0, (double)bad};
+    for (int j = 0; j < J && !bad; j++)
+        c[0] += fs->misfit_t[j];
+    if (fs->sys->distributed)
+        ed_comm_sum(c, 2);
+    if (c[1] > 0) {
         for (int j = 0; j < J; j++)
             if (errs[j].msg[0]) {
                 ed_log(2, "trial forward failed: %s", errs[j].msg);
@@ -211,11 +230,8 @@ int fs_forward_trial(ed_fit_state *fs, const double *k, double *C, ed_err *err)
         return 0;
     }
     free(errs);
-    double c = 0;
-    for (int j = 0; j < J; j++)
-        c += fs->misfit_t[j];
-    *C = c + ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k,
-                            NULL);
+    *C = c[0] +
+         ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k, NULL);
     return 0;
 }
 
@@ -233,21 +249,26 @@ void fs_accept(ed_fit_state *fs)
     fs->factor_fresh = fs->o->forward == ED_FWD_NEWTON;
 }
 
-double fs_objective(ed_fit_state *fs, const double *k)
+double fs_misfit_total(const ed_fit_state *fs)
 {
     double c = 0;
     for (int j = 0; j < fs->J; j++)
         c += fs->misfit[j];
-    return c + ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k,
-                              NULL);
+    if (fs->sys->distributed)
+        ed_comm_sum(&c, 1);
+    return c;
+}
+
+double fs_objective(ed_fit_state *fs, const double *k)
+{
+    double c = fs_misfit_total(fs);
+    return c +
+           ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k, NULL);
 }
 
 double fs_residual_norm(const ed_fit_state *fs)
 {
-    double c = 0;
-    for (int j = 0; j < fs->J; j++)
-        c += fs->misfit[j];
-    return sqrt(2 * c);
+    return sqrt(2 * fs_misfit_total(fs));
 }
 
 int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
@@ -295,8 +316,8 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
             double *hv = malloc(sizeof(double) * (size_t)fs->n);
             int iters = o->exact ? o->cheb_max : fs->B;
             double tol = o->exact ? o->cheb_tol : 0;
-            int rc = adjoint_chebyshev(sys, j, k, x, r, fs->lam[j], iters, tol, &fs->cp,
-                                       &fs->cw[j], hv, &ast, &errs[j]);
+            int rc = adjoint_chebyshev(sys, j, k, x, r, fs->lam[j], iters, tol, &fs->cp, &fs->cw[j],
+                                       hv, &ast, &errs[j]);
             free(hv);
             if (rc < 0) {
                 bad++;
@@ -308,21 +329,31 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
     }
     free(vals);
     fs->adj_s += ed_now() - t0;
+    int hrc = 0;
     if (hard) {
         for (int j = 0; j < J; j++)
             if (errs[j].msg[0]) {
                 ed_errf(err, "%s", errs[j].msg);
                 break;
             }
-        free(errs);
-        return -1;
+        hrc = -1;
     }
     free(errs);
+    if (fs->sys->distributed)
+        hrc = ed_comm_agree(hrc, err);
+    if (hrc)
+        return -1;
     for (int t = 0; t < nt; t++) {
         double s = 0;
         for (int h = 0; h < fs->nthreads; h++)
             s += fs->gk[(size_t)nt * h + t];
         g[t] = s;
+    }
+    if (fs->sys->distributed) {
+        double b = bad;
+        ed_comm_sum(g, nt);
+        ed_comm_sum(&b, 1);
+        bad = b > 0;
     }
     ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k, g);
     if (bad)
@@ -344,9 +375,7 @@ int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *mis
     fs->factor_fresh = 0;
     if (rc)
         return -1;
-    double m = 0;
-    for (int j = 0; j < fs->J; j++)
-        m += fs->ex.misfit[j];
+    double m = fs->ex.misfit_total;
     /* ed_eval_exact_run uses the dataset's tau; use the current one */
     *C = m + ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k, NULL);
     if (misfit)

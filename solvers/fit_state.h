@@ -12,21 +12,21 @@ typedef struct {
     const ed_fit_opts *o;
     const double *k_true;
     int J, n, nt, nthreads;
-    ed_eval_exact ex;        /* CHOLMOD context, factors, exact states */
-    double **x, **xprev;     /* accepted states */
-    double **xt;             /* trial states */
-    double **lam;            /* adjoint states (H lam = S^T(Sx-y); a = -lam) */
-    double *eta_t, *eta;     /* per sample eta of the trial / of the accepted state */
+    ed_eval_exact ex;    /* CHOLMOD context, factors, exact states */
+    double **x, **xprev; /* accepted states */
+    double **xt;         /* trial states */
+    double **lam;        /* adjoint states (H lam = S^T(Sx-y); a = -lam) */
+    double *eta_t, *eta; /* per sample eta of the trial / of the accepted state */
     double *misfit_t, *misfit;
     int *trial_ok;
-    ed_cheb_work *cw;        /* per sample */
+    ed_cheb_work *cw; /* per sample */
     double **hv;
     ed_cheb_params cp;
     int A, B;
-    ed_reg reg;              /* with the current tau3 */
-    int factor_fresh;        /* ex.fac holds the Hessian at the accepted x */
-    double fwd_s, adj_s;     /* time spent since the last reset */
-    double *gk;              /* nthreads * nt gradient scratch */
+    ed_reg reg;          /* with the current tau3 */
+    int factor_fresh;    /* ex.fac holds the Hessian at the accepted x */
+    double fwd_s, adj_s; /* time spent since the last reset */
+    double *gk;          /* nthreads * nt gradient scratch */
 } ed_fit_state;
 
 int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const double *k0,
@@ -41,6 +41,9 @@ int fs_initial_state(ed_fit_state *fs, const double *k, ed_err *err);
 int fs_forward_trial(ed_fit_state *fs, const double *k, double *C, ed_err *err);
 void fs_accept(ed_fit_state *fs);
 
+/* 1/2 sum |S x - y|^2 of the accepted states over all samples (and ranks). */
+double fs_misfit_total(const ed_fit_state *fs);
+
 /* Inexact objective of the accepted state at k. */
 double fs_objective(ed_fit_state *fs, const double *k);
 
@@ -50,8 +53,7 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err);
 
 /* Exact objective at k (exact Newton from the accepted states; they are not
  * changed). Returns the misfit part in *misfit when non-NULL. */
-int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *misfit,
-                       ed_err *err);
+int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *misfit, ed_err *err);
 
 double fs_k_rel_err(const ed_fit_state *fs, const double *k);
 double fs_residual_norm(const ed_fit_state *fs); /* sqrt(sum |Sx - y|^2) of the accepted state */

@@ -15,8 +15,15 @@ static int invert_spd3(double *A)
     double det = a * (d * f - e * e) - b * (b * f - c * e) + c * (b * e - c * d);
     if (!(m0 > 0 && m1 > 0 && det > 0))
         return -1;
-    double inv[9] = {(d * f - e * e), (c * e - b * f), (b * e - c * d), 0, (a * f - c * c),
-                     (b * c - a * e), 0, 0, (a * d - b * b)};
+    double inv[9] = {(d * f - e * e),
+                     (c * e - b * f),
+                     (b * e - c * d),
+                     0,
+                     (a * f - c * c),
+                     (b * c - a * e),
+                     0,
+                     0,
+                     (a * d - b * b)};
     inv[3] = inv[1];
     inv[6] = inv[2];
     inv[7] = inv[5];
@@ -146,7 +153,8 @@ int ed_cheb_estimate(const ed_system *sys, int j, const double *k, const double 
     }
     ed_jacobi_blocks(sys, j, k, x, Dinv);
     if (block_chol_inverse(Dinv, nv, Linv)) {
-        rc = ed_errf(err, "sample %d: the block-Jacobi preconditioner is not positive definite", j);
+        rc = ed_errf(err, "sample %d: the block-Jacobi preconditioner is not positive definite",
+                     ED_SAMPLE_ID(sys, j));
         goto out;
     }
     /* Lanczos with full reorthogonalisation on S = L^-1 H L^-T, whose

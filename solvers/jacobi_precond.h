@@ -16,9 +16,9 @@ int ed_jacobi_blocks(const ed_system *sys, int j, const double *k, const double 
 void ed_jacobi_apply(int nv, const double *Dinv, const double *r, double *y);
 
 typedef struct {
-    double alpha; /* Jacobi damping: x += alpha D^-1 r */
-    double rho;   /* spectral radius of I - alpha D^-1 H, for the Chebyshev weights */
-    int delay;    /* plain Jacobi iterations before the acceleration starts */
+    double alpha;  /* Jacobi damping: x += alpha D^-1 r */
+    double rho;    /* spectral radius of I - alpha D^-1 H, for the Chebyshev weights */
+    int delay;     /* plain Jacobi iterations before the acceleration starts */
     double mu_max; /* largest eigenvalue of D^-1 H found by the estimate */
 } ed_cheb_params;
 

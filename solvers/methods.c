@@ -6,12 +6,18 @@
 /* The whole table (paper section 5.1). */
 static const ed_method methods[] = {
     /* name            forward           adjoint           update     exact */
-    {"type1-exact",   ED_FWD_NEWTON,    ED_ADJ_DIRECT,    ED_UPD_GD, 1, "Newton to tolerance + direct adjoint"},
-    {"type1-inexact", ED_FWD_NEWTON,    ED_ADJ_DIRECT,    ED_UPD_GD, 0, "A Newton steps + direct adjoint"},
-    {"type2-exact",   ED_FWD_CHEBYSHEV, ED_ADJ_CHEBYSHEV, ED_UPD_GD, 1, "Chebyshev forward and adjoint to tolerance"},
-    {"type2-inexact", ED_FWD_CHEBYSHEV, ED_ADJ_CHEBYSHEV, ED_UPD_GD, 0, "A and B Chebyshev iterations"},
-    {"type3-exact",   ED_FWD_CHEBYSHEV, ED_ADJ_DIRECT,    ED_UPD_GD, 1, "Chebyshev forward to tolerance + direct adjoint"},
-    {"type3-inexact", ED_FWD_CHEBYSHEV, ED_ADJ_DIRECT,    ED_UPD_GD, 0, "A Chebyshev iterations + direct adjoint"},
+    {"type1-exact", ED_FWD_NEWTON, ED_ADJ_DIRECT, ED_UPD_GD, 1,
+     "Newton to tolerance + direct adjoint"},
+    {"type1-inexact", ED_FWD_NEWTON, ED_ADJ_DIRECT, ED_UPD_GD, 0,
+     "A Newton steps + direct adjoint"},
+    {"type2-exact", ED_FWD_CHEBYSHEV, ED_ADJ_CHEBYSHEV, ED_UPD_GD, 1,
+     "Chebyshev forward and adjoint to tolerance"},
+    {"type2-inexact", ED_FWD_CHEBYSHEV, ED_ADJ_CHEBYSHEV, ED_UPD_GD, 0,
+     "A and B Chebyshev iterations"},
+    {"type3-exact", ED_FWD_CHEBYSHEV, ED_ADJ_DIRECT, ED_UPD_GD, 1,
+     "Chebyshev forward to tolerance + direct adjoint"},
+    {"type3-inexact", ED_FWD_CHEBYSHEV, ED_ADJ_DIRECT, ED_UPD_GD, 0,
+     "A Chebyshev iterations + direct adjoint"},
 };
 
 const ed_method *ed_method_find(const char *name)
@@ -33,12 +39,16 @@ void ed_method_print_table(void *file)
 
 int ed_forward_parse(const char *s)
 {
-    return strcmp(s, "newton") == 0 ? ED_FWD_NEWTON : strcmp(s, "chebyshev") == 0 ? ED_FWD_CHEBYSHEV : -1;
+    return strcmp(s, "newton") == 0      ? ED_FWD_NEWTON
+           : strcmp(s, "chebyshev") == 0 ? ED_FWD_CHEBYSHEV
+                                         : -1;
 }
 
 int ed_adjoint_parse(const char *s)
 {
-    return strcmp(s, "direct") == 0 ? ED_ADJ_DIRECT : strcmp(s, "chebyshev") == 0 ? ED_ADJ_CHEBYSHEV : -1;
+    return strcmp(s, "direct") == 0      ? ED_ADJ_DIRECT
+           : strcmp(s, "chebyshev") == 0 ? ED_ADJ_CHEBYSHEV
+                                         : -1;
 }
 
 int ed_update_parse(const char *s)

@@ -22,7 +22,7 @@ const ed_method *ed_method_find(const char *name);
 /* For --help: the table, one method a line. */
 void ed_method_print_table(void *file);
 
-int ed_forward_parse(const char *s);  /* -1 if unknown */
+int ed_forward_parse(const char *s); /* -1 if unknown */
 int ed_adjoint_parse(const char *s);
 int ed_update_parse(const char *s);
 const char *ed_forward_name(int f);

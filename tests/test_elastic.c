@@ -124,7 +124,8 @@ int main(void)
 {
     ed_material nh = {.model = ED_NEOHOOKEAN, .param = ED_PARAM_SHEAR, .lambda_per_mu = 4.0};
     ed_material_finish(&nh);
-    ed_material mr = {.model = ED_MOONEY_RIVLIN, .param = ED_PARAM_SHEAR, .lambda = 3.0, .mu2 = 0.4};
+    ed_material mr = {
+        .model = ED_MOONEY_RIVLIN, .param = ED_PARAM_SHEAR, .lambda = 3.0, .mu2 = 0.4};
     ed_material_finish(&mr);
     ed_material bulk = {.model = ED_NEOHOOKEAN, .param = ED_PARAM_BULK, .mu = 1.0};
     ed_material_finish(&bulk);

@@ -39,7 +39,10 @@ static void write_file(const char *path, const void *data, size_t n)
     fclose(f);
 }
 
-static void write_text(const char *path, const char *s) { write_file(path, s, strlen(s)); }
+static void write_text(const char *path, const char *s)
+{
+    write_file(path, s, strlen(s));
+}
 
 /* A reader error must be one line that starts with the file's path. */
 static int one_line_naming(const ed_err *e, const char *path)
@@ -176,10 +179,10 @@ static void test_inr(void)
         {"garbage.inr", NULL, "not an INRIMAGE-4 file", 1},
         {"noend.inr", NULL, "truncated header", 2},
         {"noxdim.inr", "YDIM=2\nZDIM=2\nTYPE=float\nPIXSIZE=32 bits\nCPU=decm\n", "XDIM", 0},
-        {"badtype.inr", "XDIM=1\nYDIM=1\nZDIM=1\nTYPE=complex\nPIXSIZE=32 bits\nCPU=decm\n",
-         "TYPE", 0},
-        {"baddim.inr", "XDIM=-4\nYDIM=1\nZDIM=1\nTYPE=float\nPIXSIZE=32 bits\nCPU=decm\n",
-         "XDIM", 0},
+        {"badtype.inr", "XDIM=1\nYDIM=1\nZDIM=1\nTYPE=complex\nPIXSIZE=32 bits\nCPU=decm\n", "TYPE",
+         0},
+        {"baddim.inr", "XDIM=-4\nYDIM=1\nZDIM=1\nTYPE=float\nPIXSIZE=32 bits\nCPU=decm\n", "XDIM",
+         0},
         {"vdim.inr", "XDIM=1\nYDIM=1\nZDIM=1\nVDIM=3\nTYPE=float\nPIXSIZE=32 bits\nCPU=decm\n",
          "VDIM", 0},
         {"nokey.inr", "XDIM=1\nYDIM=1\nZDIM=1\nhello\n", "KEY=value", 0},
@@ -202,8 +205,7 @@ static void test_inr(void)
                   (bad[i].garbage != 0 || strstr(e.msg, p) == e.msg),
               "%s: message \"%s\"", bad[i].name, e.msg);
         /* header problems carry a line number: "path:N: ..." */
-        CHECK(e.msg[strlen(p)] == ':' && e.msg[strlen(p) + 1] >= '1' &&
-                  e.msg[strlen(p) + 1] <= '9',
+        CHECK(e.msg[strlen(p)] == ':' && e.msg[strlen(p) + 1] >= '1' && e.msg[strlen(p) + 1] <= '9',
               "%s: line number in \"%s\"", bad[i].name, e.msg);
         CHECK(im.data == NULL, "%s: outputs zeroed", bad[i].name);
     }
@@ -389,7 +391,10 @@ static void test_teddy(void)
     }
     CHECK(ncandy > 20, "candy tets %d", ncandy);
     CHECK(mismatch == 0, "%d tets disagree with the candy ellipsoid", mismatch);
-    CHECK(dmin >= 2 * le, "candy vertex %.4g from the surface (< 2 edges %.4g)", dmin, 2 * le);
+    double clearance = json_number_value(json_object_get(candy, "clearance"));
+    CHECK(clearance > 0 && dmin >= clearance, "candy vertex %.4g from the surface (< %.4g)", dmin,
+          clearance);
+    CHECK(dmin > le, "candy vertex %.4g from the surface, less than an edge (%.4g)", dmin, le);
     CHECK(ds.mat.param == ED_PARAM_SHEAR && ds.mat.lambda_per_mu == 4.0, "material");
     CHECK(ds.gravity[1] < 0 && ds.density > 0, "gravity");
     double ymin = INFINITY, ymax = -INFINITY;

@@ -49,7 +49,8 @@ int main(void)
     for (int j = 0; j < ds.nsamples; j++)
         for (int q = 0; q < ds.samples[j].nmarker; q++)
             for (int i = 0; i < 3; i++)
-                ds.samples[j].marker[3 * q + i] = ds.mesh.X[3 * ds.samples[j].marker_v[q] + i] + 0.01;
+                ds.samples[j].marker[3 * q + i] =
+                    ds.mesh.X[3 * ds.samples[j].marker_v[q] + i] + 0.01;
     ed_system sys;
     if (ed_system_init(&sys, &ds, 1, &err)) {
         fprintf(stderr, "%s\n", err.msg);
@@ -151,8 +152,8 @@ int main(void)
     double dl = diffnrm(n, lam, ev.lam[0]);
     CHECK(dl <= 1e-7 * nrm(n, ev.lam[0]), "Chebyshev vs direct adjoint: %.3g of %.3g", dl,
           nrm(n, ev.lam[0]));
-    printf("chebyshev adjoint: %d iterations, residual %.2e, relative difference %.2e\n",
-           ast.iters, ast.rel_res, dl / nrm(n, ev.lam[0]));
+    printf("chebyshev adjoint: %d iterations, residual %.2e, relative difference %.2e\n", ast.iters,
+           ast.rel_res, dl / nrm(n, ev.lam[0]));
 
     /* eta of eq. 14 minimises the linearised residual |eta J d + f|:
      * compare with nearby values and with 0, 0.9 and 1 */

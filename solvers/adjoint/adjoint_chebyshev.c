@@ -6,9 +6,8 @@
 #include "log.h"
 
 int adjoint_chebyshev(const ed_system *sys, int j, const double *k, const double *x,
-                      const double *r, double *lam, int iters, double tol,
-                      const ed_cheb_params *p, ed_cheb_work *w, double *hv, ed_adjoint_stats *st,
-                      ed_err *err)
+                      const double *r, double *lam, int iters, double tol, const ed_cheb_params *p,
+                      ed_cheb_work *w, double *hv, ed_adjoint_stats *st, ed_err *err)
 {
     double t0 = ed_now();
     int n = sys->n, nv = sys->mesh->nv;
@@ -73,6 +72,7 @@ int adjoint_chebyshev(const ed_system *sys, int j, const double *k, const double
     }
     st->time_s = ed_now() - t0;
     if (!isfinite(st->rel_res))
-        return ed_errf(err, "sample %d: Chebyshev adjoint produced a non-finite state", j);
+        return ed_errf(err, "sample %d: Chebyshev adjoint produced a non-finite state",
+                       ED_SAMPLE_ID(sys, j));
     return tol > 0 && st->rel_res > tol ? 1 : 0;
 }

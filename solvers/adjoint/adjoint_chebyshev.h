@@ -20,8 +20,7 @@ typedef struct {
  * until the relative residual is <= tol. Uses w->Dinv, w->g, w->xprev,
  * w->xnew as workspace, plus hv (3nv). */
 int adjoint_chebyshev(const ed_system *sys, int j, const double *k, const double *x,
-                      const double *r, double *lam, int iters, double tol,
-                      const ed_cheb_params *p, ed_cheb_work *w, double *hv, ed_adjoint_stats *st,
-                      ed_err *err);
+                      const double *r, double *lam, int iters, double tol, const ed_cheb_params *p,
+                      ed_cheb_work *w, double *hv, ed_adjoint_stats *st, ed_err *err);
 
 #endif

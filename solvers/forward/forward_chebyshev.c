@@ -39,7 +39,8 @@ int forward_chebyshev(const ed_system *sys, int j, const double *k, double *x, i
     memset(st, 0, sizeof *st);
     double E = ed_system_energy(sys, j, k, x, w->g);
     if (!isfinite(E))
-        return ed_errf(err, "sample %d: Chebyshev forward started from an inverted state", j);
+        return ed_errf(err, "sample %d: Chebyshev forward started from an inverted state",
+                       ED_SAMPLE_ID(sys, j));
     ed_jacobi_blocks(sys, j, k, x, w->Dinv);
     memcpy(w->xprev, x, sizeof(double) * (size_t)n);
     double alpha = p->alpha, omega = 1;
@@ -67,8 +68,8 @@ int forward_chebyshev(const ed_system *sys, int j, const double *k, double *x, i
             memcpy(w->xprev, x, sizeof(double) * (size_t)n);
             E = ed_system_energy(sys, j, k, x, w->g);
             if (st->line_search_cuts > 50 + iters / 4) {
-                ed_log(2, "sample %d: Chebyshev forward stalled after %d resets", j,
-                       st->line_search_cuts);
+                ed_log(2, "sample %d: Chebyshev forward stalled after %d resets",
+                       ED_SAMPLE_ID(sys, j), st->line_search_cuts);
                 break;
             }
             continue;
@@ -79,7 +80,8 @@ int forward_chebyshev(const ed_system *sys, int j, const double *k, double *x, i
         st->rel_res = ed_system_rel_residual(sys, j, w->g);
     }
     if (!isfinite(st->rel_res))
-        rc = ed_errf(err, "sample %d: Chebyshev forward produced a non-finite state", j);
+        rc = ed_errf(err, "sample %d: Chebyshev forward produced a non-finite state",
+                     ED_SAMPLE_ID(sys, j));
     else if (tol > 0 && st->rel_res > tol)
         rc = 1;
     st->energy = E;

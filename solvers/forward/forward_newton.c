@@ -36,7 +36,7 @@ int forward_newton_cholmod(const ed_system *sys, ed_direct_ctx *ctx, ed_direct_f
     }
     double E = ed_system_energy(sys, j, k, x, g);
     if (!isfinite(E)) {
-        rc = ed_errf(err, "sample %d: the initial state has an inverted tet", j);
+        rc = ed_errf(err, "sample %d: the initial state has an inverted tet", ED_SAMPLE_ID(sys, j));
         goto done;
     }
     double best = INFINITY;
@@ -106,8 +106,7 @@ int forward_newton_cholmod(const ed_system *sys, ed_direct_ctx *ctx, ed_direct_f
                 double gtn = sqrt(dot(n, gt, gt));
                 /* Armijo, or (near convergence, where energy differences are
                  * rounding noise) a decrease of the residual. */
-                if (Et <= E + 1e-4 * alpha * slope ||
-                    (Et - E <= 1e-11 * fabs(E) && gtn < gnorm)) {
+                if (Et <= E + 1e-4 * alpha * slope || (Et - E <= 1e-11 * fabs(E) && gtn < gnorm)) {
                     accepted = 1;
                     E = Et;
                     break;
@@ -128,9 +127,10 @@ int forward_newton_cholmod(const ed_system *sys, ed_direct_ctx *ctx, ed_direct_f
                 }
                 break;
             }
-            rc = ed_errf(err, "sample %d: Newton line search failed at step %d (relative residual "
-                              "%.3g)",
-                         j, it, st->rel_res);
+            rc = ed_errf(err,
+                         "sample %d: Newton line search failed at step %d (relative residual "
+                         "%.3g)",
+                         ED_SAMPLE_ID(sys, j), it, st->rel_res);
             break;
         }
         memcpy(x, xt, sizeof(double) * (size_t)n);

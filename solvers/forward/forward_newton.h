@@ -15,13 +15,13 @@ typedef struct {
 
 typedef struct {
     int iters;
-    int lu_fallbacks;     /* Hessian not positive definite: UMFPACK used */
-    int projected_steps;  /* direction not descending: projected Hessian used */
+    int lu_fallbacks;    /* Hessian not positive definite: UMFPACK used */
+    int projected_steps; /* direction not descending: projected Hessian used */
     int line_search_cuts;
-    double rel_res;       /* final |f| / |f_ext| */
+    double rel_res; /* final |f| / |f_ext| */
     double energy;
     double time_s;
-    double factor_s;      /* total factorization time */
+    double factor_s; /* total factorization time */
     int nfactor;
 } ed_forward_stats;
 

@@ -106,7 +106,8 @@ int fit_gd(ed_fit_run *R)
             }
         } else {
             backtrack = 1;
-            snprintf(event, sizeof event, "%s", o->exact ? "line-search-failed" : "nan-or-no-decrease");
+            snprintf(event, sizeof event, "%s",
+                     o->exact ? "line-search-failed" : "nan-or-no-decrease");
         }
         if (backtrack && o->exact) {
             snprintf(R->res->stop_reason, sizeof R->res->stop_reason,

@@ -13,12 +13,12 @@
 
 typedef struct {
     ed_fit_run *R;
-    ed_fit_checkpoint acc;  /* last accepted state (evaluations start here) */
-    ed_fit_checkpoint wd;   /* watchdog checkpoint */
+    ed_fit_checkpoint acc; /* last accepted state (evaluations start here) */
+    ed_fit_checkpoint wd;  /* watchdog checkpoint */
     double *k_wd;
     double misfit_wd;
     int it_wd;
-    int it;                 /* global iteration count */
+    int it; /* global iteration count */
     int watchdog_failed;
     int budget_done;
     int nan_seen;
@@ -207,8 +207,9 @@ int fit_lbfgs(ed_fit_run *R)
             break;
         }
         R->res->lbfgs_restarts++;
-        ed_log(1, "  L-BFGS stopped with status %d at iteration %d: restarting from the current "
-                  "point",
+        ed_log(1,
+               "  L-BFGS stopped with status %d at iteration %d: restarting from the current "
+               "point",
                st, c.it);
         if (R->have_pending) {
             size_t l = strlen(R->pending.event);
