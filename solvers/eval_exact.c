@@ -119,6 +119,12 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
         }
         double *r = ev->lam[j];
         ev->misfit[j] = ed_misfit(&ds->samples[j], sys->mesh->nv, x, r);
+        if (!isfinite(ev->misfit[j])) {
+            ed_errf(&errs[j], "sample %d: the marker misfit is not finite (markers out of range?)",
+                    ED_SAMPLE_ID(sys, j));
+            failed |= 1;
+            continue;
+        }
         if (grad) {
             double tb = ed_now();
             /* H lam = S^T(Sx - y): the paper's adjoint a = -lam (J_x = -H) */
