@@ -38,7 +38,14 @@ edbench_require_lib(CHOLMOD cholmod cholmod.h)
 edbench_require_lib(UMFPACK umfpack umfpack.h)
 edbench_require_lib(SSCONFIG suitesparseconfig SuiteSparse_config.h)
 edbench_require_lib(LBFGS lbfgs lbfgs.h)
-edbench_require_lib(GMSH gmsh gmshc.h)
+option(EDBENCH_GMSH "Link Gmsh (teddy meshing); OFF reads teddy meshes from the cache only" ON)
+if(EDBENCH_GMSH)
+  edbench_require_lib(GMSH gmsh gmshc.h)
+else()
+  set(GMSH_LIB "")
+  set(GMSH_INC "")
+  message(STATUS "edbench: Gmsh off: teddy meshes come from the cache")
+endif()
 pkg_check_modules(JANSSON REQUIRED IMPORTED_TARGET jansson)
 pkg_check_modules(GSL REQUIRED IMPORTED_TARGET gsl)
 pkg_check_modules(OPENBLAS REQUIRED IMPORTED_TARGET openblas)
@@ -124,6 +131,9 @@ target_include_directories(edcore PUBLIC
 target_link_libraries(edcore PUBLIC
   ${CHOLMOD_LIB} ${UMFPACK_LIB} ${SSCONFIG_LIB} ${LBFGS_LIB} ${GMSH_LIB}
   PkgConfig::JANSSON PkgConfig::GSL PkgConfig::IPOPT PkgConfig::OPENBLAS OpenMP::OpenMP_C m)
+if(NOT EDBENCH_GMSH)
+  target_compile_definitions(edcore PUBLIC EDBENCH_NO_GMSH=1)
+endif()
 target_compile_definitions(edcore PUBLIC
   EDBENCH_CGAL_DATA="${EDBENCH_CGAL_DATA}" EDBENCH_GNUPLOT="${GNUPLOT}"
   EDBENCH_SOURCE_DIR="${CMAKE_SOURCE_DIR}" EDBENCH_GIT_COMMIT="${EDBENCH_GIT}"

@@ -29,9 +29,13 @@ int main(int argc, char **argv)
      * steal the cores that CHOLMOD and the other samples need (measured 10x
      * slower Chebyshev iterations on 2 cores). libgomp reads its policy
      * before main, so set it and start again, once. */
-    if (!getenv("OMP_WAIT_POLICY")) {
+    char self[4096];
+    ssize_t sl = readlink("/proc/self/exe", self, sizeof self - 1);
+    self[sl > 0 ? sl : 0] = 0;
+    /* (not when started through the dynamic loader, whose argv differs) */
+    if (!getenv("OMP_WAIT_POLICY") && sl > 0 && !strstr(self, "ld-linux")) {
         setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
-        execv("/proc/self/exe", argv);
+        execv(self, argv);
         /* if exec is impossible, carry on with the default policy */
     }
     if (argc < 2 || strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0) {

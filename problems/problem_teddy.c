@@ -31,7 +31,11 @@
  *            shared by the 8 nearest like-facing surface vertices with
  *            Gaussian weights, along the inward normal (gen_util.c)
  *   markers  the surface vertices (or a seeded random subset of o->markers) */
+#ifndef EDBENCH_NO_GMSH
 #include <gmshc.h>
+#else
+#define GMSH_API_VERSION "none (mesh from the cache)"
+#endif
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -74,6 +78,7 @@ static double surface_volume(const ed_surface *s)
     return fabs(v);
 }
 
+#ifndef EDBENCH_NO_GMSH
 static int gmsh_fail(const char *what, int ierr, ed_err *err)
 {
     char *msg = NULL;
@@ -174,6 +179,7 @@ static int gmsh_tetmesh(const ed_surface *s, double h, int verbose, ed_mesh *out
     gmshOptionSetNumber("Mesh.Algorithm", 6, &ierr);   /* Frontal-Delaunay 2D */
     gmshOptionSetNumber("Mesh.Algorithm3D", 1, &ierr); /* Delaunay 3D */
     gmshOptionSetNumber("Mesh.Optimize", 1, &ierr);
+    gmshOptionSetNumber("Mesh.OptimizeNetgen", getenv("NG") ? 1 : 0, &ierr);
     GMSH_CHECK("mesh options");
     gmshModelMeshGenerate(3, &ierr);
     GMSH_CHECK("mesh generate 3D");
@@ -254,6 +260,19 @@ done:
     gmshFinalize(&ierr);
     return rc;
 }
+#else
+/* A build without Gmsh (EDBENCH_GMSH=OFF, e.g. for a GPU machine) reads
+ * the teddy mesh from the cache only. */
+static int gmsh_tetmesh(const ed_surface *s, double h, int verbose, ed_mesh *out, ed_err *err)
+{
+    (void)s;
+    (void)h;
+    (void)verbose;
+    (void)out;
+    return ed_errf(err, "teddy: this build has no Gmsh (EDBENCH_GMSH=OFF) and the mesh is not in "
+                        "the cache; generate it once with a Gmsh build, same --tets and --cache");
+}
+#endif
 
 /* The bear's tet mesh for a target count: from the cache, or by Gmsh (then
  * cached). *h_used gets the size (0 when read from the cache). */

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Packs what the GPU machine needs, since it has none of the Debian
+# libraries: a CUDA build without Gmsh, every shared library it loads (with
+# the dynamic loader and libc, so the host's glibc does not matter), and the
+# mesh cache (teddy mesh, skull image) so that nothing is meshed there.
+#   scripts/device_bundle.sh [TEDDY_TETS...]   -> .carry/bundle.tar.xz
+# On the GPU machine:  scripts/device_run.sh edbench ARGS...
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/deps.sh
+B=build-device
+cmake -S . -B $B -DCMAKE_BUILD_TYPE=Release -DEDBENCH_CUDA=ON -DEDBENCH_GMSH=OFF >/dev/null
+cmake --build $B -j "$(nproc)" --target edbench test_gpu
+# the meshes, generated here with the Gmsh build
+make -s build >/dev/null
+CACHE=build/cache
+mkdir -p "$CACHE"
+for t in "${@:-49000}"; do
+    build/edbench generate teddy --tets "$t" --samples 1 --cache "$CACHE" -o "$(mktemp -d)/t" --force -q
+done
+build/edbench generate skull --tets 8000 --samples 1 --cache "$CACHE" -o "$(mktemp -d)/s" --force -q
+S=.carry/bundle
+rm -rf $S && mkdir -p $S/lib $S/bin $S/cache
+cp $B/edbench $B/test_gpu $S/bin/
+for exe in $S/bin/*; do
+    ldd "$exe" | awk '/=>/ {print $3} /ld-linux/ {print $1}' | grep '^/' ; done | sort -u |
+    while read -r lib; do cp -L "$lib" $S/lib/; done
+# libcuda.so.1 (the driver, from the GPU machine) may want these
+for l in libdl.so.2 librt.so.1 libpthread.so.0; do
+    [ -e "/lib/x86_64-linux-gnu/$l" ] && cp -L "/lib/x86_64-linux-gnu/$l" $S/lib/
+done
+cp "$CACHE"/teddy-* "$CACHE"/*.inr $S/cache/ 2>/dev/null || true
+cp "$CACHE"/*.off $S/cache/ 2>/dev/null || true
+tar -C .carry -cJf .carry/bundle.tar.xz bundle
+rm -rf $S
+du -h .carry/bundle.tar.xz
