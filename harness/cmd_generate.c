@@ -4,6 +4,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <omp.h>
 #include <unistd.h>
 
 #include "atomic_file.h"
@@ -103,10 +104,12 @@ int cmd_generate(int argc, char **argv)
     o.verbose = ed_log_level >= 2;
     o.cache_dir = cache ? cache : "build/cache";
     ed_err err = {{0}};
-    if (ed_mkdir_p(o.cache_dir, &err))
-        ed_die("generate: %s", err.msg);
+    if (strcmp(name, "teddy") && strcmp(name, "skull") && strcmp(name, "cube"))
+        ed_die("generate: unknown problem '%s' (teddy, skull or cube)", name);
     if (ed_path_in_use(out) && !force)
         ed_die("generate: %s already exists and is not empty (use --force to replace it)", out);
+    if (ed_mkdir_p(o.cache_dir, &err))
+        ed_die("generate: %s", err.msg);
 
     ed_dataset ds;
     memset(&ds, 0, sizeof ds);
@@ -130,6 +133,10 @@ int cmd_generate(int argc, char **argv)
            ds.mesh.nt, ds.nsamples, ed_now() - t0);
     for (int j = 0; j < ds.nsamples; j++)
         ds.samples[j].index_base = 1;
+    /* With one sample the tet loops would run on several threads, whose
+     * atomic sums vary in the last bit: keep the data bit-reproducible. */
+    if (ds.nsamples == 1)
+        omp_set_num_threads(1);
     ds.noise = noise > 0 ? noise : 0;
     double worst = 0;
     rc = fill_markers(&ds, k_true, noise, o.seed, &worst, &err);

@@ -79,7 +79,7 @@ int cmd_gradcheck(int argc, char **argv)
         goto out;
     if (ed_system_init(&sys, &ds, 1, &err) || ed_eval_exact_init(&ev, &sys, threads, &err))
         goto out;
-    ev.nopt.tol = 1e-13;
+    ev.nopt.tol = 1e-12; /* stagnation within 100x of this is the rounding floor */
     ev.nopt.max_iter = 200;
     ed_rng rng;
     ed_rng_seed(&rng, seed, 5);

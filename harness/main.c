@@ -67,6 +67,6 @@ static int run_command(const char *c, int argc, char **argv)
         return cmd_fit(argc - 1, argv + 1);
     if (strcmp(c, "gradcheck") == 0)
         return cmd_gradcheck(argc - 1, argv + 1);
-    fprintf(stderr, "edbench: unknown command '%s'\n%s", c, usage);
+    fprintf(stderr, "edbench: unknown command '%s' (see 'edbench --help')\n", c);
     return 2;
 }

@@ -270,7 +270,7 @@ void ed_dataset_free(ed_dataset *ds)
     memset(ds, 0, sizeof *ds);
 }
 
-/* Line of mesh.ele that defines tet number idx (as numbered in the file). */
+/* Line of a TetGen file (.ele or .node) that defines entry idx (as numbered in the file). */
 static int ele_line_of(const char *path, long idx)
 {
     FILE *f = fopen(path, "r");
@@ -301,8 +301,37 @@ static int ele_line_of(const char *path, long idx)
 /* A mesh whose tets are all negatively oriented follows the other
  * convention and is flipped silently by ed_mesh_prepare; a mesh that mixes
  * orientations has inverted tets, which is an error. */
-static int check_orientation(const ed_mesh *m, const char *ele_path, ed_err *err)
+static int check_orientation(const ed_mesh *m, const char *node_path, const char *ele_path,
+                             ed_err *err)
 {
+    /* degenerate tets and vertices that no tet uses (a singular system) */
+    double vmean = 0;
+    for (int t = 0; t < m->nt; t++)
+        vmean += fabs(ed_tet_signed_volume(m->X, m->tet + 4 * t));
+    vmean /= m->nt > 0 ? m->nt : 1;
+    for (int t = 0; t < m->nt; t++) {
+        double v = ed_tet_signed_volume(m->X, m->tet + 4 * t);
+        if (!(fabs(v) > 1e-14 * vmean)) {
+            long idx = t + m->index_base;
+            return ed_errf(err, "%s:%d: tet %ld is degenerate (volume %.3g, mean %.3g)", ele_path,
+                           ele_line_of(ele_path, idx), idx, v, vmean);
+        }
+    }
+    char *used = calloc((size_t)m->nv, 1);
+    if (used) {
+        for (int i = 0; i < 4 * m->nt; i++)
+            if (m->tet[i] >= 0 && m->tet[i] < m->nv)
+                used[m->tet[i]] = 1;
+        for (int v = 0; v < m->nv; v++)
+            if (!used[v]) {
+                free(used);
+                return ed_errf(err, "%s:%d: vertex %d is not used by any tet (the system would be "
+                                    "singular)",
+                               node_path, ele_line_of(node_path, v + m->index_base),
+                               v + m->index_base);
+            }
+        free(used);
+    }
     int neg = 0, first = -1;
     for (int t = 0; t < m->nt; t++)
         if (ed_tet_signed_volume(m->X, m->tet + 4 * t) < 0) {
@@ -406,7 +435,7 @@ int ed_dataset_load(const char *dir, ed_dataset *ds, ed_err *err)
     snprintf(p2, sizeof p2, "%s/mesh.ele", dir);
     if (ed_read_tetgen(path, p2, &ds->mesh, err))
         goto fail;
-    if (check_orientation(&ds->mesh, p2, err))
+    if (check_orientation(&ds->mesh, path, p2, err))
         goto fail;
     int nflip = 0;
     if (ed_mesh_prepare(&ds->mesh, p2, &nflip, err))

@@ -8,7 +8,7 @@
  *   -> coefficients (mu/2, lambda/2, 0).
  * Compressible Mooney-Rivlin (docs/models.md):
  *   Psi = mu1/2 (I1-3-2 ln J) + mu2/2 (I2-3-4 ln J) + lambda/2 (ln J)^2
- *   -> (mu1/2, lambda/2, mu2/2); small-strain shear modulus mu1 + 2 mu2... see docs.
+ *   -> (mu1/2, lambda/2, mu2/2); small-strain shear modulus mu1 + mu2 (docs/models.md).
  * Every basis energy is zero with zero stress at F = I. */
 #ifndef ED_MATERIAL_H
 #define ED_MATERIAL_H

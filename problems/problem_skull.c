@@ -15,17 +15,20 @@
  *   model    neo-Hookean, k = shear modulus, lambda = 4 mu (nu = 0.4)
  *   truth    tissue mu = 1 kPa, bone mu = 20 kPa
  *   k0       1 everywhere; range [0.1, 100]
- *   springs  the bottom layer of vertices (z < zmin + s/2) held at rest by
- *            springs of stiffness 1e3 * mu_tissue * s
+ *   springs  the vertices in the lowest tenth of the height (z < zmin +
+ *            0.1 H: jaw and base; the bottom layer alone lets the skull tip
+ *            over) held at rest by springs of stiffness 1e3 * mu_tissue * s
  *   sample j one contact at a seeded random outer-surface vertex above the
  *            lowest quarter of the height, spread apart by best-candidate
  *            sampling; "outer" means a ray from the vertex along its outward
  *            normal leaves the grid without meeting the body (so not the
  *            cranial cavity or other pockets). The total force
- *            0.25 mu_tissue pi (1.5 s)^2 (a pressure of a quarter of the
- *            tissue's shear modulus over a patch of radius 1.5 s) is shared by
- *            the 8 nearest like-facing surface vertices (gen_util.c), along
- *            the inward normal.
+ *            0.25 mu_tissue pi (7.5 mm)^2 = 44 mN (a pressure of a quarter of
+ *            the tissue's shear modulus over a patch of radius 7.5 mm) is
+ *            shared by the 8 nearest like-facing surface vertices
+ *            (gen_util.c), along the inward normal. On the full lattice the
+ *            contact moves 2-3 mm (about 1% of the size, a quarter of the
+ *            tissue layer).
  *   markers  the surface vertices (or a seeded random subset of o->markers)
  *   units    length mm (as in the image), stiffness kPa, so forces are in
  *            mN (kPa mm^2); no gravity (density 1 declared) */
@@ -46,8 +49,15 @@
 #define SKULL_TARGET 130000
 #define SKULL_PATCH 8
 #define SKULL_TISSUE_VOXELS 2.5
-#define SKULL_SUPPORT (getenv("SK_SUP") ? atof(getenv("SK_SUP")) : 0.02)
-#define SKULL_PATCH_RADIUS (getenv("SK_A") ? atof(getenv("SK_A")) : 7.5)
+/* Springs hold every vertex in the lowest tenth of the height (the jaw and
+ * the base). Only the bottom layer (the tip of the chin, 13-37 vertices)
+ * let the whole skull tip over under a contact: displacements of 20-46% of
+ * the size and Newton failures on the 8,000-tet lattice; a tenth of the
+ * height keeps them at 1-4% and Newton converges in 8-11 steps. */
+#define SKULL_SUPPORT 0.1
+/* Contact patch radius (mm) for the total force 0.25 mu_tissue pi a^2,
+ * fixed so the load does not depend on the lattice spacing. */
+#define SKULL_PATCH_RADIUS 7.5
 
 static float sample_image(const ed_image *im, double x, double y, double z)
 {
@@ -379,17 +389,20 @@ int ed_problem_skull(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char
                   "\"min_dihedral_deg\": %.6g, \"max_radius_edge\": %.6g, "
                   "\"bounds\": [[%.6g, %.6g, %.6g], [%.6g, %.6g, %.6g]], "
                   "\"mu_tissue\": %g, \"mu_bone\": %g, \"lambda_per_mu\": %g, \"springs\": %d, "
-                  "\"spring_stiffness\": %.6g, \"contact_force\": %.17g, \"markers\": %d, "
+                  "\"spring_stiffness\": %.6g, \"spring_below_z\": %.6g, \"contact_force\": %.17g, "
+                  "\"patch_radius\": %g, \"markers\": %d, "
                   "\"seed\": %lu, \"contacts\": [",
                   ed_gen_archive(), im.nx, im.ny, im.nz, im.vx, im.vy, im.vz, (double)SKULL_ISO,
                   target, s, g.n[0], g.n[1], g.n[2], g.origin[0], g.origin[1], g.origin[2], evals,
                   g.T, m->nt, m->nv, m->nsurf, ncand, nbone_tets, mind, maxre, lo[0], lo[1], lo[2],
                   hi[0], hi[1], hi[2], SKULL_MU_TISSUE, SKULL_MU_BONE, SKULL_LAMBDA_PER_MU, nsv,
-                  kspring, fmag, nmv, o->seed);
+                  kspring, lo[2] + SKULL_SUPPORT * ext[2], fmag, a, nmv, o->seed);
     for (int j = 0; j < nsamples; j++)
         ed_gen_printf(&ib, "%s{\"sample\": %d, \"vertex\": %d, \"direction\": [%.6g, %.6g, %.6g]}",
                       j ? ", " : "", j, contact[j], cdir[3 * j], cdir[3 * j + 1], cdir[3 * j + 2]);
-    ed_gen_printf(&ib, "], \"seconds\": %.3f}", ed_now() - t_start);
+    /* timings go to the log, not to truth/: the same seed gives the same files */
+    ed_gen_printf(&ib, "]}");
+    ed_log(2, "skull: generator %.2f s", ed_now() - t_start);
     *info = ed_gen_buf_take(&ib, err);
     if (!*info)
         goto fail;

@@ -6,9 +6,10 @@
  *            about [-0.67,0.68] x [-0.73,0.94] x [-0.33,0.33], up = +y)
  *   mesh     Gmsh remesh of the discrete surface (ClassifySurfaces at 40
  *            degrees, CreateGeometry), uniform size h, Delaunay 3D with the
- *            default optimizer; h from the target tet count (default 49,000;
- *            o->tets overrides), corrected once if the first mesh misses by
- *            more than 10%. Cached as CACHE/teddy-gmsh-v1-tN.node/.ele.
+ *            default optimizer (Debian's Gmsh has no Netgen); h from the
+ *            target tet count (default 49,000; o->tets overrides), corrected
+ *            once if the first mesh misses by more than 10%. Cached as
+ *            CACHE/teddy-gmsh-v1-tN.node/.ele.
  *   model    neo-Hookean, k = shear modulus mu, lambda = 4 mu (nu = 0.4)
  *   truth    mu = 1 kPa; 10 kPa inside the candy ellipsoid (tet centroids),
  *            centred at the body's centroid (in the belly, below the head),
@@ -59,10 +60,19 @@
  * where the data can see the candy (the paper's Fig. 4 touches the body). */
 #define TEDDY_CONTACT_RADIUS 0.45
 
-/* Tets per unit volume times h^3, measured on the bear (DESIGN.md: 49,802
- * tets at size 0.04 for a volume of 0.4797); a regular tet would give
- * 6 sqrt(2) = 8.49. */
+/* Tets per unit volume times h^3, measured on the bear with this pipeline
+ * (35,281 tets at size 0.0402 for a volume of 0.4797; DESIGN.md's 49,802 at
+ * 0.04 came from merging an STL); a regular tet would give 6 sqrt(2) = 8.49. */
 #define TEDDY_TETS_H3_PER_VOL 4.78
+
+/* Gmsh 4.8 leaks its discrete-geometry objects at gmshFinalize (about
+ * 0.8 MB per mesh, all inside libgmsh). In AddressSanitizer builds that
+ * would fail every program that meshes the teddy, so LeakSanitizer is told
+ * to ignore leaks allocated inside libgmsh. */
+#if defined(__SANITIZE_ADDRESS__)
+const char *__lsan_default_suppressions(void);
+const char *__lsan_default_suppressions(void) { return "leak:libgmsh.so\n"; }
+#endif
 
 static double surface_volume(const ed_surface *s)
 {
@@ -179,7 +189,6 @@ static int gmsh_tetmesh(const ed_surface *s, double h, int verbose, ed_mesh *out
     gmshOptionSetNumber("Mesh.Algorithm", 6, &ierr);   /* Frontal-Delaunay 2D */
     gmshOptionSetNumber("Mesh.Algorithm3D", 1, &ierr); /* Delaunay 3D */
     gmshOptionSetNumber("Mesh.Optimize", 1, &ierr);
-    gmshOptionSetNumber("Mesh.OptimizeNetgen", getenv("NG") ? 1 : 0, &ierr);
     GMSH_CHECK("mesh options");
     gmshModelMeshGenerate(3, &ierr);
     GMSH_CHECK("mesh generate 3D");
@@ -507,8 +516,8 @@ int ed_problem_teddy(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char
 
     ed_gen_printf(&ib,
                   "{\"generator\": \"teddy\", \"source\": \"%s:data/meshes/bear.off\", "
-                  "\"mesher\": \"gmsh %s\", \"target_tets\": %d, \"mesh_size\": %.6g, "
-                  "\"from_cache\": %s, \"mesh_seconds\": %.3f, \"tets\": %d, \"vertices\": %d, "
+                  "\"mesher\": \"gmsh %s\", \"target_tets\": %d, "
+                  "\"tets\": %d, \"vertices\": %d, "
                   "\"surface_vertices\": %d, \"flipped\": %d, \"mean_edge\": %.6g, "
                   "\"min_dihedral_deg\": %.6g, \"max_radius_edge\": %.6g, "
                   "\"bounds\": [[%.6g, %.6g, %.6g], [%.6g, %.6g, %.6g]], "
@@ -519,8 +528,7 @@ int ed_problem_teddy(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char
                   "\"springs\": %d, \"spring_stiffness\": %.6g, \"gravity\": [0, %g, 0], "
                   "\"density\": %.6g, \"density_units\": \"t/m^3\", \"contact_force\": %.17g, "
                   "\"markers\": %d, \"seed\": %lu, \"contacts\": [",
-                  ed_gen_archive(), GMSH_API_VERSION, target, h_used, from_cache ? "true" : "false",
-                  t_mesh, m->nt, m->nv, m->nsurf, nflip, le, mind, maxre, lo[0], lo[1], lo[2],
+                  ed_gen_archive(), GMSH_API_VERSION, target, m->nt, m->nv, m->nsurf, nflip, le, mind, maxre, lo[0], lo[1], lo[2],
                   hi[0], hi[1], hi[2], TEDDY_MU_SOFT, TEDDY_MU_CANDY, TEDDY_LAMBDA_PER_MU, ctr[0],
                   ctr[1], ctr[2], ax[0], ax[1], ax[2], ncandy, candy_vol, shrinks, candy_min_dist,
                   TEDDY_CANDY_CLEARANCE, nsv, kspring, -TEDDY_G, ds->density, fmag, nmv, o->seed);
@@ -533,7 +541,10 @@ int ed_problem_teddy(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char
                       j ? ", " : "", j, contact[j], p[0], p[1], p[2], cdir[3 * j], cdir[3 * j + 1],
                       cdir[3 * j + 2], ds->samples[j].nforce, crad[j]);
     }
-    ed_gen_printf(&ib, "], \"seconds\": %.3f}", ed_now() - t_start);
+    /* timings go to the log, not to truth/: the same seed gives the same files */
+    ed_gen_printf(&ib, "]}");
+    ed_log(1, "teddy: mesh %s (size %.4g) in %.2f s, generator %.2f s",
+           from_cache ? "from the cache" : "by Gmsh", h_used, t_mesh, ed_now() - t_start);
     *info = ed_gen_buf_take(&ib, err);
     if (!*info)
         goto fail;

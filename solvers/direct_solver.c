@@ -61,8 +61,9 @@ int ed_direct_init(ed_direct_ctx *ctx, const ed_hess_pattern *p, int nthreads, e
     ctx->Lsym = cholmod_analyze(&A, &ctx->cm[0]);
     free(dummy);
     if (!ctx->Lsym || ctx->cm[0].status < CHOLMOD_OK) {
+        int status = ctx->cm[0].status;
         ed_direct_free(ctx);
-        return ed_errf(err, "CHOLMOD analysis failed (status %d)", ctx->cm[0].status);
+        return ed_errf(err, "CHOLMOD analysis failed (status %d)", status);
     }
     ctx->analyze_s = ed_now() - t0;
     ed_log(2, "cholmod: analyzed n=%d nnz(A)=%d nnz(L)=%.0f flops %.3g in %.3f s (%s)", p->n,
@@ -162,7 +163,12 @@ int ed_direct_factorize(ed_direct_ctx *ctx, ed_direct_factor *f, const double *v
             return ed_errf(err, "CHOLMOD: cannot copy the symbolic factor (status %d)", cm->status);
     }
     cholmod_sparse A = wrap_upper(ctx->pattern, vals);
+    /* CHOLMOD's own OpenMP loops run slower than one thread on these
+     * problems (measured 0.44 vs 0.07 s per teddy factorization on 2 cores) */
+    int omp_threads = omp_get_max_threads();
+    omp_set_num_threads(1);
     cholmod_factorize(&A, f->L, cm);
+    omp_set_num_threads(omp_threads);
     if (cm->status == CHOLMOD_OK && f->L->minor == f->L->n) {
         f->mode = 1;
         f->factor_s = ed_now() - t0;

@@ -132,11 +132,21 @@ int fs_initial_state(ed_fit_state *fs, const double *k, ed_err *err)
     double C;
     if (ed_eval_exact_run(&fs->ex, k, &C, NULL, err))
         return -1;
+    int bad = 0;
     for (int j = 0; j < fs->J; j++) {
         memcpy(fs->x[j], fs->ex.x[j], sizeof(double) * (size_t)fs->n);
         memcpy(fs->xprev[j], fs->ex.x[j], sizeof(double) * (size_t)fs->n);
         fs->misfit[j] = fs->ex.misfit[j];
+        /* a(0) exact too, with the factor that the exact forward left at x(0):
+         * the iterative adjoint then warm-starts from it (section 5.3) */
+        ed_misfit(&fs->sys->ds->samples[j], fs->sys->mesh->nv, fs->x[j], fs->hv[j]);
+        if (ed_direct_solve(&fs->ex.dctx, &fs->ex.fac[j], fs->hv[j], fs->lam[j], err))
+            bad = -1;
     }
+    if (fs->sys->distributed)
+        bad = ed_comm_agree(bad, err);
+    if (bad)
+        return -1;
     /* the forward factor sits at x for Newton forwards */
     fs->factor_fresh = 1;
     return 0;

@@ -473,14 +473,27 @@ static void test_skull(void)
     }
     CHECK(nbone > 0 && nbone < m->nt, "bone tets %d of %d", nbone, m->nt);
     CHECK(kb >= 10 * ks, "bone %g vs tissue %g", kb, ks);
-    double zmin = INFINITY;
-    for (int v = 0; v < m->nv; v++)
+    double zmin = INFINITY, zmax = -INFINITY;
+    for (int v = 0; v < m->nv; v++) {
         zmin = fmin(zmin, m->X[3 * v + 2]);
-    int off = 0;
-    for (int i = 0; i < ds.samples[0].nspring; i++)
-        off += m->X[3 * ds.samples[0].spring_v[i] + 2] != zmin;
-    CHECK(ds.samples[0].nspring >= 3 && off == 0, "%d springs on the bottom layer (%d off)",
-          ds.samples[0].nspring, off);
+        zmax = fmax(zmax, m->X[3 * v + 2]);
+    }
+    int off = 0, nbottom = 0;
+    for (int i = 0; i < ds.samples[0].nspring; i++) {
+        double z = m->X[3 * ds.samples[0].spring_v[i] + 2];
+        off += z >= zmin + 0.1 * (zmax - zmin);
+        nbottom += z == zmin;
+    }
+    CHECK(ds.samples[0].nspring >= 20 && off == 0 && nbottom > 0,
+          "%d springs in the lowest tenth (%d above, %d on the bottom layer)",
+          ds.samples[0].nspring, off, nbottom);
+    /* Contacts: outer surface, above the lowest quarter, inward. */
+    int badc = 0;
+    for (int j = 0; j < ds.nsamples; j++) {
+        const ed_sample *s = &ds.samples[j];
+        badc += s->nforce != 8 || m->X[3 * s->force_v[0] + 2] <= zmin + 0.25 * (zmax - zmin);
+    }
+    CHECK(badc == 0, "%d contacts off the rules", badc);
     CHECK(strcmp(ds.units_length, "mm") == 0, "units");
     free_all(&ds, kt, info);
 }

@@ -52,7 +52,7 @@ int fit_gd(ed_fit_run *R)
     }
     double s_cap = INFINITY;
     if (!o->exact && o->gamma_auto)
-        fit_estimate_gamma(R, s, ratio, floor_k);
+        fit_estimate_gamma(R, 0.1 * s, ratio, floor_k); /* a typical (small) step */
     double gamma = o->exact ? 0 : R->gamma;
 
     double C = fs_objective(fs, k);
@@ -83,8 +83,10 @@ int fit_gd(ed_fit_run *R)
             if (fs_forward_trial(fs, kt, &Ct, err))
                 goto fail;
             double dec = predicted_decrease(nt, k, kt, g);
-            /* eq. 12 (gamma = 0 gives eq. 10/11) */
-            if (isfinite(Ct) && Ct < C - o->armijo * dec + gamma * gn * resid) {
+            /* eq. 12 (gamma = 0 gives eq. 10/11); the loosening never allows a
+             * rise of more than 10% of the objective in one step */
+            double loose = fmin(gamma * gn * resid, 0.1 * C);
+            if (isfinite(Ct) && Ct < C - o->armijo * dec + loose) {
                 accepted = 1;
                 break;
             }

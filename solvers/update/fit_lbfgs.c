@@ -106,6 +106,7 @@ static int progress(void *inst, const lbfgsfloatval_t *k, const lbfgsfloatval_t 
         }
     }
     int stop = fit_emit_row(R, c->it, fx, obj_exact, g, step, step, ls > 0 ? ls - 1 : 0, event);
+    fs->fwd_s = fs->adj_s = 0; /* per-iteration times, as under gradient descent */
     R->res->iters = c->it;
     if (stop || c->watchdog_failed || c->tau3_changed)
         return 1;
