@@ -10,6 +10,7 @@
 #include "log.h"
 #include "methods.h"
 #include "run_files.h"
+#include "sqp_opts.h"
 
 static void help(void)
 {
@@ -39,6 +40,12 @@ static void help(void)
         "  --tau3-start F      tau3 continuation: start at F * tau3 (default 1: off)\n"
         "  --tau3-every N      ... and divide by 10 every N iterations (default 50)\n"
         "  --k FILE            start from these parameters (default: the dataset's k0)\n"
+        "  --ipopt-hessian exact|limited-memory\n"
+        "                      sqp-ipopt: the exact Lagrangian Hessian (default) or Ipopt's\n"
+        "                      limited-memory quasi-Newton approximation\n"
+        "  --ipopt-opt NAME=VALUE\n"
+        "                      sqp-ipopt: any Ipopt option, applied after edbench's own\n"
+        "                      (repeatable; e.g. mu_strategy=adaptive, print_level=5)\n"
         "  --force             replace RUN if it exists\n"
         "Writes RUN/meta.json, iterations.csv (row by row), summary.json, k.txt, k.vtk.\n");
 }
@@ -57,6 +64,8 @@ int cmd_fit(int argc, char **argv)
     int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1;
     double dual_ratio = -1, time_limit = -1, target = -1, step0 = -1, ntol = -1, ctol = -1;
     double rho = -1, tau3_start = -1;
+    const char *ipopt_hessian = NULL;
+    ed_sqp_opts sqo = ed_sqp_defaults();
     while (a.i < argc) {
         if (ed_arg_flag(&a, "--help") || ed_arg_flag(&a, "-h")) {
             help();
@@ -80,6 +89,15 @@ int cmd_fit(int argc, char **argv)
             ed_arg_int(&a, "--tau3-every", &tau3_every, 1, 1 << 20) ||
             ed_arg_str(&a, "--k", &kfile))
             continue;
+        const char *iopt = NULL;
+        if (ed_arg_str(&a, "--ipopt-hessian", &ipopt_hessian))
+            continue;
+        if (ed_arg_str(&a, "--ipopt-opt", &iopt)) {
+            ed_err e;
+            if (ed_sqp_add_opt(&sqo, iopt, &e))
+                ed_die("fit: %s", e.msg);
+            continue;
+        }
         if (ed_arg_flag(&a, "--lbfgs")) {
             lbfgs = 1;
             continue;
@@ -109,9 +127,15 @@ int cmd_fit(int argc, char **argv)
     if (adj && (o.adjoint = ed_adjoint_parse(adj)) < 0)
         ed_die("fit: unknown adjoint solver '%s' (direct, chebyshev)", adj);
     if (upd && (o.update = ed_update_parse(upd)) < 0)
-        ed_die("fit: unknown update rule '%s' (gd, lbfgs)", upd);
+        ed_die("fit: unknown update rule '%s' (gd, lbfgs, sqp)", upd);
+    o.sqp = sqo;
+    if (ipopt_hessian && (o.sqp.hessian = ed_sqp_hessian_parse(ipopt_hessian)) < 0)
+        ed_die("fit: --ipopt-hessian expects exact or limited-memory, got '%s'", ipopt_hessian);
     if (lbfgs)
         o.update = ED_UPD_LBFGS;
+    if ((ipopt_hessian || sqo.nopt) && o.update != ED_UPD_SQP)
+        ed_die("fit: --ipopt-hessian and --ipopt-opt apply to the sqp update only (--method "
+               "sqp-ipopt)");
     /* the default A depends on the (possibly overridden) forward solver */
     o.A = o.forward == ED_FWD_NEWTON ? 1 : 256;
     if (A > 0)
@@ -226,8 +250,11 @@ int cmd_fit(int argc, char **argv)
     sys.sample_stride = nranks;
     if (rank == 0 && ed_run_open(&rf, out, force, &err))
         goto out;
-    if (rank == 0 &&
-        ed_run_write_meta(out, argc + 1, argv - 1, mname, &o, &ds, split[0] ? split : NULL, &err))
+    char *sqp_meta = o.update == ED_UPD_SQP ? ed_sqp_meta_json(&o.sqp, &sys, o.iters) : NULL;
+    int mrc = rank == 0 && ed_run_write_meta(out, argc + 1, argv - 1, mname, &o, &ds,
+                                             sqp_meta ? sqp_meta : split[0] ? split : NULL, &err);
+    free(sqp_meta);
+    if (mrc)
         goto out;
     ed_log(1, "fit: %s on %s (%d tets, %d samples): forward=%s adjoint=%s update=%s %s", mname, dir,
            nt, ds.nsamples, ed_forward_name(o.forward), ed_adjoint_name(o.adjoint),

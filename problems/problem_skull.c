@@ -31,7 +31,9 @@
  *            tissue layer).
  *   markers  the surface vertices (or a seeded random subset of o->markers)
  *   units    length mm (as in the image), stiffness kPa, so forces are in
- *            mN (kPa mm^2); no gravity (density 1 declared) */
+ *            mN (kPa mm^2); no gravity (density 1 declared). The mesh is
+ *            centred on the origin; info's image_frame_offset maps it back
+ *            (image position = mesh position + offset). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -273,6 +275,32 @@ int ed_problem_skull(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char
         goto fail;
     double s = g.s;
     double hh[3] = {s, s, s};
+    /* Centre the body on the origin (by a whole number of cells): the
+     * rounding floor of the elastic forces grows with |x| / s, and in the
+     * image frame (x up to 240 mm) it sat just above the Newton solver's
+     * stagnation threshold. shift = image-frame position of the new origin. */
+    double shift[3];
+    {
+        int cmin[3] = {g.n[0], g.n[1], g.n[2]}, cmax[3] = {-1, -1, -1};
+        for (int k = 0; k < g.n[2]; k++)
+            for (int j = 0; j < g.n[1]; j++)
+                for (int i = 0; i < g.n[0]; i++) {
+                    if (!g.label[i + (size_t)g.n[0] * (j + (size_t)g.n[1] * k)])
+                        continue;
+                    int q[3] = {i, j, k};
+                    for (int d = 0; d < 3; d++) {
+                        if (q[d] < cmin[d])
+                            cmin[d] = q[d];
+                        if (q[d] > cmax[d])
+                            cmax[d] = q[d];
+                    }
+                }
+        for (int d = 0; d < 3; d++) {
+            int c = (cmin[d] + cmax[d] + 1) / 2;
+            shift[d] = g.origin[d] + c * s;
+            g.origin[d] = -c * s;
+        }
+    }
     if (ed_gen_lattice(g.n, g.origin, hh, g.label, &ds->mesh, &tcell, err) != 0)
         goto fail;
     ds->mesh.index_base = 1;
@@ -383,7 +411,8 @@ int ed_problem_skull(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char
                   "{\"generator\": \"skull\", \"source\": \"%s:data/images/skull_2.9.inr\", "
                   "\"image\": {\"dims\": [%d, %d, %d], \"voxel\": [%g, %g, %g], \"iso\": %g}, "
                   "\"target_tets\": %d, \"spacing\": %.6g, \"grid\": [%d, %d, %d], "
-                  "\"origin\": [%.6g, %.6g, %.6g], \"spacing_evaluations\": %d, "
+                  "\"origin\": [%.6g, %.6g, %.6g], \"image_frame_offset\": [%.17g, %.17g, %.17g], "
+                  "\"spacing_evaluations\": %d, "
                   "\"tissue_thickness\": %.6g, \"tets\": %d, \"vertices\": %d, "
                   "\"surface_vertices\": %d, \"outer_surface_vertices\": %d, \"bone_tets\": %d, "
                   "\"min_dihedral_deg\": %.6g, \"max_radius_edge\": %.6g, "
@@ -393,10 +422,11 @@ int ed_problem_skull(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char
                   "\"patch_radius\": %g, \"markers\": %d, "
                   "\"seed\": %lu, \"contacts\": [",
                   ed_gen_archive(), im.nx, im.ny, im.nz, im.vx, im.vy, im.vz, (double)SKULL_ISO,
-                  target, s, g.n[0], g.n[1], g.n[2], g.origin[0], g.origin[1], g.origin[2], evals,
-                  g.T, m->nt, m->nv, m->nsurf, ncand, nbone_tets, mind, maxre, lo[0], lo[1], lo[2],
-                  hi[0], hi[1], hi[2], SKULL_MU_TISSUE, SKULL_MU_BONE, SKULL_LAMBDA_PER_MU, nsv,
-                  kspring, lo[2] + SKULL_SUPPORT * ext[2], fmag, a, nmv, o->seed);
+                  target, s, g.n[0], g.n[1], g.n[2], g.origin[0], g.origin[1], g.origin[2],
+                  shift[0], shift[1], shift[2], evals, g.T, m->nt, m->nv, m->nsurf, ncand,
+                  nbone_tets, mind, maxre, lo[0], lo[1], lo[2], hi[0], hi[1], hi[2],
+                  SKULL_MU_TISSUE, SKULL_MU_BONE, SKULL_LAMBDA_PER_MU, nsv, kspring,
+                  lo[2] + SKULL_SUPPORT * ext[2], fmag, a, nmv, o->seed);
     for (int j = 0; j < nsamples; j++)
         ed_gen_printf(&ib, "%s{\"sample\": %d, \"vertex\": %d, \"direction\": [%.6g, %.6g, %.6g]}",
                       j ? ", " : "", j, contact[j], cdir[3 * j], cdir[3 * j + 1], cdir[3 * j + 2]);

@@ -7,6 +7,7 @@
 
 #include "comm.h"
 #include "fit_internal.h"
+#include "fit_sqp.h"
 #include "log.h"
 #include "objective.h"
 
@@ -44,6 +45,7 @@ ed_fit_opts ed_fit_defaults(const ed_method *m)
     o.tau3_every = 50;
     o.lbfgs_m = 8;
     o.seed = 1;
+    o.sqp = ed_sqp_defaults();
     return o;
 }
 
@@ -227,7 +229,9 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     fit_emit_row(&R, 0, C0, C0, NULL, 0, 0, 0, "start");
     R.fs.fwd_s = R.fs.adj_s = 0;
     snprintf(res->stop_reason, sizeof res->stop_reason, "iteration budget (%d)", o->iters);
-    int ur = o->update == ED_UPD_LBFGS ? fit_lbfgs(&R) : fit_gd(&R);
+    int ur = o->update == ED_UPD_SQP     ? fit_sqp_run(&R, &o->sqp, NULL)
+             : o->update == ED_UPD_LBFGS ? fit_lbfgs(&R)
+                                         : fit_gd(&R);
     if (ur)
         goto out;
     /* exact objective at the end (not timed: scoring only) */

@@ -10,6 +10,7 @@
 #include "forward_chebyshev.h"
 #include "jacobi_precond.h"
 #include "methods.h"
+#include "sqp_opts.h"
 #include "system.h"
 
 typedef struct {
@@ -41,6 +42,7 @@ typedef struct {
     int tau3_every;    /* ... and divide by 10 every tau3_every iterations */
     int lbfgs_m;
     unsigned long seed;
+    ed_sqp_opts sqp; /* update = sqp: Ipopt options (sqp_opts.h) */
 } ed_fit_opts;
 
 ed_fit_opts ed_fit_defaults(const ed_method *m);

@@ -18,6 +18,8 @@ static const ed_method methods[] = {
      "Chebyshev forward to tolerance + direct adjoint"},
     {"type3-inexact", ED_FWD_CHEBYSHEV, ED_ADJ_DIRECT, ED_UPD_GD, 0,
      "A Chebyshev iterations + direct adjoint"},
+    {"sqp-ipopt", ED_FWD_NEWTON, ED_ADJ_DIRECT, ED_UPD_SQP, 1,
+     "Ipopt on the full-space problem (eq. 18): states and k together"},
 };
 
 const ed_method *ed_method_find(const char *name)
@@ -53,7 +55,10 @@ int ed_adjoint_parse(const char *s)
 
 int ed_update_parse(const char *s)
 {
-    return strcmp(s, "gd") == 0 ? ED_UPD_GD : strcmp(s, "lbfgs") == 0 ? ED_UPD_LBFGS : -1;
+    return strcmp(s, "gd") == 0      ? ED_UPD_GD
+           : strcmp(s, "lbfgs") == 0 ? ED_UPD_LBFGS
+           : strcmp(s, "sqp") == 0   ? ED_UPD_SQP
+                                     : -1;
 }
 
 const char *ed_forward_name(int f)

@@ -431,6 +431,7 @@ static void test_teddy(void)
           "same mesh");
     CHECK(memcmp(kt, kt2, sizeof(double) * m->nt) == 0, "same truth");
     CHECK(same_samples(&ds, &ds2), "same samples");
+    CHECK(strcmp(info, info2) == 0, "same generator info (fresh mesh vs cached)");
     free_all(&ds2, kt2, info2);
 
     /* Another seed: other contact points. */
@@ -495,6 +496,17 @@ static void test_skull(void)
     }
     CHECK(badc == 0, "%d contacts off the rules", badc);
     CHECK(strcmp(ds.units_length, "mm") == 0, "units");
+
+    /* Deterministic for a seed. */
+    ed_dataset ds2;
+    double *kt2;
+    char *info2;
+    CHECK(ed_problem_skull(&o, &ds2, &kt2, &info2, &e) == 0, "skull again: %s", e.msg);
+    CHECK(ds2.mesh.nt == m->nt && memcmp(ds2.mesh.X, m->X, sizeof(double) * 3 * m->nv) == 0 &&
+              memcmp(kt, kt2, sizeof(double) * m->nt) == 0 && same_samples(&ds, &ds2) &&
+              strcmp(info, info2) == 0,
+          "skull: same seed, same output");
+    free_all(&ds2, kt2, info2);
     free_all(&ds, kt, info);
 }
 

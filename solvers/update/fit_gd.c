@@ -76,7 +76,7 @@ int fit_gd(ed_fit_run *R)
         gn = sqrt(gn);
         double resid = fs_residual_norm(fs);
         s = fmin(s * o->step_growth, s_cap);
-        int bt = 0, accepted = 0;
+        int bt = 0, accepted = 0, saw_nan = 0;
         double Ct = NAN;
         for (; bt <= o->max_backtracks; bt++) {
             take_step(nt, k, g, s, s * ratio, floor_k, kt);
@@ -90,8 +90,10 @@ int fit_gd(ed_fit_run *R)
                 accepted = 1;
                 break;
             }
-            if (!isfinite(Ct))
+            if (!isfinite(Ct)) {
                 R->res->nan_events++;
+                saw_nan = 1;
+            }
             s *= o->beta;
         }
         int backtrack = 0;
@@ -109,7 +111,7 @@ int fit_gd(ed_fit_run *R)
         } else {
             backtrack = 1;
             snprintf(event, sizeof event, "%s",
-                     o->exact ? "line-search-failed" : "nan-or-no-decrease");
+                     o->exact ? "line-search-failed" : saw_nan ? "nan" : "no-decrease");
         }
         if (backtrack && o->exact) {
             snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
@@ -153,8 +155,11 @@ int fit_gd(ed_fit_run *R)
             fs->A = fs->A * 2 > o->A_max ? o->A_max : fs->A * 2;
             fs->B = fs->B * 2 > o->B_max ? o->B_max : fs->B * 2;
             it_ck = it;
-            if (strstr(event, "watchdog") == NULL)
-                snprintf(event, sizeof event, "backtrack-nan");
+            if (strstr(event, "watchdog") == NULL) {
+                char why[32];
+                snprintf(why, sizeof why, "%s", event);
+                snprintf(event, sizeof event, "long-range-backtrack(%s)", why);
+            }
             ed_log(1, "  watchdog: long-range backtrack at iteration %d; A=%d B=%d step=%.3g", it,
                    fs->A, fs->B, s);
         }

@@ -1,0 +1,101 @@
+#!/usr/bin/env bash
+# edbench fit on small cubes: every method runs, lowers the exact objective
+# and writes the run folder; L-BFGS and gradient descent reach the same k on
+# an exact, well-regularized problem; a starved inexact run (A = B = 2) is
+# caught by the watchdog without NaN; bad options are refused.
+set -u
+ED="$1"
+pass=0
+fail=0
+ok() { if "$@"; then pass=$((pass + 1)); else fail=$((fail + 1)); echo "FAILED: $*" >&2; fi; }
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+"$ED" generate cube --res 4 -o "$T/c4" -q || { echo "generate failed"; exit 1; }
+
+check_run() { # check_run RUN MIN_RATIO: files, columns, no NaN, objective lowered by MIN_RATIO
+    python3 - "$1" "$2" <<'PY'
+import csv, json, math, os, sys
+run, ratio = sys.argv[1], float(sys.argv[2])
+cols = "iter,time_s,obj_inexact,obj_exact,grad_norm,step,step_up,A,B,eta,backtracks,k_rel_err,forward_s,adjoint_s,event".split(",")
+for f in ("meta.json", "summary.json", "k.txt", "k.vtk", "iterations.csv"):
+    if not os.path.getsize(os.path.join(run, f)):
+        sys.exit("%s empty" % f)
+text = open(os.path.join(run, "iterations.csv")).read()
+rows = list(csv.DictReader(open(os.path.join(run, "iterations.csv"))))
+for r in rows:
+    for c, v in r.items():
+        if c != "event" and v != "" and not math.isfinite(float(v)):
+            sys.exit("non-finite %s at iteration %s" % (c, r["iter"]))
+header = text.split("\n")[0].split(",")
+if header[:len(cols)] != cols:
+    sys.exit("columns: %s" % header)
+if rows[0]["obj_exact"] == "" or rows[-1]["obj_exact"] == "":
+    sys.exit("obj_exact missing at iteration 0 or at the end")
+for r in rows:
+    if "watchdog" in r["event"] and r["obj_exact"] == "":
+        sys.exit("watchdog row without obj_exact")
+s = json.load(open(os.path.join(run, "summary.json")))
+if not s["obj_exact_final"] * ratio <= s["obj_exact_initial"]:
+    sys.exit("objective %g -> %g: less than %gx" % (s["obj_exact_initial"], s["obj_exact_final"], ratio))
+if not s["k_rel_err_final"] < s["k_rel_err_initial"]:
+    sys.exit("k_rel_err did not fall")
+nt = int(open(os.path.join(run, "k.vtk")).read().split("CELLS")[1].split()[0])
+k = [l for l in open(os.path.join(run, "k.txt")) if not l.startswith("#")]
+if len(k) != nt:
+    sys.exit("k.txt has %d values for %d tets" % (len(k), nt))
+print("%s: %d rows, objective %.3e -> %.3e, k_rel_err %.4f -> %.4f" % (os.path.basename(run), len(rows),
+      s["obj_exact_initial"], s["obj_exact_final"], s["k_rel_err_initial"], s["k_rel_err_final"]))
+PY
+}
+
+for m in type1-exact type1-inexact type2-exact type2-inexact type3-exact type3-inexact; do
+    "$ED" fit "$T/c4" --method $m --iters 30 --P 5 -o "$T/$m" -q
+    ok test $? -eq 0
+    ok check_run "$T/$m" 20
+done
+for m in type1-exact type1-inexact type2-inexact; do
+    "$ED" fit "$T/c4" --method $m --lbfgs --iters 30 --P 5 -o "$T/$m-lbfgs" -q
+    ok test $? -eq 0
+    ok check_run "$T/$m-lbfgs" 20
+done
+
+# A = B = 2: the watchdog backtracks and grows A and B; no NaN is written
+"$ED" fit "$T/c4" --method type2-inexact --A 2 --B 2 --P 4 --iters 40 -o "$T/starved" -q
+ok test $? -eq 0
+ok check_run "$T/starved" 2
+ok python3 -c "
+import csv,sys
+r=list(csv.DictReader(open('$T/starved/iterations.csv')))
+sys.exit(0 if any('backtrack' in x['event'] for x in r) and max(int(x['A']) for x in r) > 2 else 1)"
+
+# gradient descent and L-BFGS reach the same k on an exact, regularized problem
+"$ED" generate cube --res 3 -o "$T/c3" -q
+python3 - "$T/c3/problem.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1])); d["regularization"]["tau3"] = 1e-2
+json.dump(d, open(sys.argv[1], "w"), indent=1)
+PY
+"$ED" fit "$T/c3" --method type1-exact --iters 3000 -o "$T/c3gd" -q
+"$ED" fit "$T/c3" --method type1-exact --lbfgs --iters 300 -o "$T/c3lb" -q
+ok python3 -c "
+import math,sys
+rd=lambda p: [float(l) for l in open(p) if not l.startswith('#')]
+a,b=rd('$T/c3gd/k.txt'),rd('$T/c3lb/k.txt')
+d=math.sqrt(sum((x-y)**2 for x,y in zip(a,b)))/math.sqrt(sum(y*y for y in b))
+print('GD vs L-BFGS k: relative difference %.2e' % d)
+sys.exit(0 if d < 1e-4 else 1)"
+
+# refusals: one line, status 2
+refuse() {
+    "$ED" fit "$T/c4" "$@" -o "$T/refused" 2>"$T/err"
+    local rc=$?
+    [ $rc -eq 2 ] && [ "$(wc -l <"$T/err")" -eq 1 ] && [ ! -e "$T/refused" ]
+}
+ok refuse --method type9-exact
+ok refuse --method type1-exact --iters 0
+ok refuse --method type1-exact --frobnicate
+ok refuse --method type1-exact --eta 2
+ok refuse --method type1-exact --dual-step maybe
+ok refuse --method type1-exact --forward magic
+echo "$pass passed, $fail failed"
+[ $fail -eq 0 ]
