@@ -11,14 +11,15 @@ bash scripts/deps.sh
 B=build-device
 cmake -S . -B $B -DCMAKE_BUILD_TYPE=Release -DEDBENCH_CUDA=ON -DEDBENCH_GMSH=OFF >/dev/null
 cmake --build $B -j "$(nproc)" --target edbench test_gpu
-# the meshes, generated here with the Gmsh build
-make -s build >/dev/null
+# the meshes, generated here with a Gmsh build ($HOST_EDBENCH, default build/edbench)
+HOST=${HOST_EDBENCH:-build/edbench}
+[ -x "$HOST" ] || make -s build >/dev/null
 CACHE=build/cache
 mkdir -p "$CACHE"
 for t in "${@:-49000}"; do
-    build/edbench generate teddy --tets "$t" --samples 1 --cache "$CACHE" -o "$(mktemp -d)/t" --force -q
+    "$HOST" generate teddy --tets "$t" --samples 1 --cache "$CACHE" -o "$(mktemp -d)/t" --force -q
 done
-build/edbench generate skull --tets 8000 --samples 1 --cache "$CACHE" -o "$(mktemp -d)/s" --force -q
+"$HOST" generate skull --tets 8000 --samples 1 --cache "$CACHE" -o "$(mktemp -d)/s" --force -q
 S=.carry/bundle
 rm -rf $S && mkdir -p $S/lib $S/bin $S/cache
 cp $B/edbench $B/test_gpu $S/bin/

@@ -1,0 +1,894 @@
+// Device kernels of the GPU Type-II solvers (included by gpu_solver.cu only).
+//
+// Every kernel covers all samples in one launch: blockIdx.y is the sample j,
+// blockIdx.x runs over the vertices, tets (and, in the tet kernels, the
+// sample's springs after the tets) of that sample. The per-tet FEM math is
+// that of model/tet_kernel_impl.h (ed_k_* in double, ed_k_*_f in float);
+// nothing of it is re-derived here.
+//
+// Per-sample vectors live in pools of slots: P3 holds 3 state slots per
+// sample (current, previous, new iterate), P2 2 gradient slots (at the
+// current and at the new iterate). The decision kernel (k_decide) rotates a
+// sample's slot indices instead of copying vectors, so that the accept /
+// undo logic of forward_chebyshev.c and adjoint_chebyshev.c costs nothing:
+//   accept: (prev, cur, new) <- (cur, new, the third slot); swap g slots
+//   undo:   prev <- cur (the CPU's memcpy(xprev, x)), new is reused.
+//
+// The forward and the adjoint are the same iteration on a function with
+// gradient g (Wang and Yang 2016; the paper's section 4):
+//   y = D^-1 g;  x_new = omega (x - alpha y - x_prev) + x_prev
+// forward: g = grad E(x)          = sum_t grad(vol Psi_t) + springs - f_ext
+// adjoint: g = H lam - r          (so -g is the CPU's residual r - H lam),
+//          with the monitored quadratic Q = -r.lam + 1/2 lam.H lam.
+// The linear terms (-f_ext, -r) are written by the vertex kernel (which
+// also produces the new iterate), the tet kernel adds the elastic and
+// spring parts with atomics (or, in the gather variant, stores per-tet
+// results that k_gather sums per vertex).
+#pragma once
+
+#include <math.h>
+#include <stdint.h>
+
+#ifdef ED_GPU_EMULATE
+/* host emulation (gpu_emulate.h): the float kernels are instantiated here,
+ * as tet_kernel.h does under nvcc */
+#include "tet_kernel.h"
+#define ED_REAL float
+#define ED_FN(name) name##_f
+#include "tet_kernel_impl.h"
+#undef ED_REAL
+#undef ED_FN
+#else
+#include <cuda_runtime.h>
+
+#include "tet_kernel.h"
+#endif
+
+namespace edg {
+
+constexpr int TPB = 256;   // threads per block of the vertex / marker kernels
+constexpr int TPB_T = 128; // threads per block of the tet kernels (~100-170 registers
+                           // per thread: smaller blocks keep more warps resident)
+constexpr int TPB_S = 128; // threads per block of the per-sample kernels
+constexpr int NACC = 8;    // per-sample double accumulators (acc[j * NACC + A_*])
+enum { A_DD = 0, A_NUM, A_DEN, A_RES2, A_MIS, A_RN2 };
+
+// Per-sample scalars of the inner iteration, in device memory.
+struct SampleCtl {
+    double E;     // energy (forward) / quadratic Q (adjoint) at the accepted iterate
+    double En;    // accumulator: the same at the new iterate
+    double Eabs;  // accumulator: sum of |terms| of En (noise level, float adjoint)
+    double alpha; // current Jacobi damping (shrinks by 0.7 at each reset)
+    double omega; // Chebyshev weight of the next step
+    double eta;   // warm-start factor of this call
+    int accel;    // steps since the acceleration (re)started, counting the next one
+    int resets;   // safeguard resets (CPU: line_search_cuts / resets)
+    int iters;    // iterations run
+    int done;     // 1: the iteration kernels skip this sample
+    int bad;      // an inverted tet was met in the current evaluation
+    int ok;       // 0: failed
+    int retry;    // forward: restart from x with eta = 0
+    int zero;     // adjoint: r = 0, so lam = 0 and no iterations
+    int slot[5];  // S_XC, S_XP, S_XN (slots of P3), S_GC, S_GN (slots of P2)
+};
+enum { S_XC = 0, S_XP, S_XN, S_GC, S_GN };
+
+// Parameters of one call, in device memory (so that CUDA graphs stay valid).
+struct Params {
+    double alpha0, rho; // ed_cheb_params
+    double tol_rel;     // 1e-13: a rise by more than tol_rel |E| is a rise (CPU)
+    double tol_noise;   // float adjoint: also tolerate tol_noise * Eabs
+    double eta_fixed, eta0;
+    int delay, limit;   // Chebyshev delay; stop after `limit` resets (50 + iters/4)
+    int eta_opt;
+    int pad;
+};
+
+// What the host reads back per sample.
+struct SampleOut {
+    double misfit, eta;
+    int ok, resets, iters, pad;
+};
+
+// A per-sample vector: sample j's copy starts at p + (j * nslot + s) * n,
+// with s a fixed slot (which >= 0) or the sample's slot[-which - 1].
+template <class T> struct VRef {
+    T *p;
+    int nslot, which;
+};
+template <class T> static inline VRef<T> vfixed(T *p, int nslot, int s) { return VRef<T>{p, nslot, s}; }
+template <class T> static inline VRef<T> vslot(T *p, int nslot, int S) { return VRef<T>{p, nslot, -S - 1}; }
+
+template <class T>
+__device__ __forceinline__ T *at(VRef<T> r, const SampleCtl *c, int j, size_t n)
+{
+    int s = r.which >= 0 ? r.which : c->slot[-r.which - 1];
+    return r.p + ((size_t)j * r.nslot + s) * n;
+}
+
+// Shared mesh data (one copy for all samples).
+template <class T> struct DMesh {
+    const int4 *tet; // 4 vertex indices per tet
+    const T *Bm;     // Dm^-1, structure of arrays: Bm[e * nt + t]
+    const T *vol;
+    const T *k;      // the parameters of the current call
+    int nt, nv;
+    T base[3], dir[3];          // material coefficients c = base + k dir (material.h)
+    double based[3], dird[3];   // the same in double (float-mode energies)
+};
+
+// Springs of all samples, concatenated: sample j owns [off[j], off[j+1]).
+template <class T> struct DSprings {
+    const int *off, *v;
+    const T *anchor, *stiff;
+};
+
+// ---- precision dispatch onto the shared per-tet kernels -------------------
+__device__ __forceinline__ double kern_energy_grad(const double *c, const double *Bm, double vol,
+                                                   const double *xs, double *g)
+{
+    return ed_k_energy_grad(c, Bm, vol, xs, g);
+}
+__device__ __forceinline__ float kern_energy_grad(const float *c, const float *Bm, float vol,
+                                                  const float *xs, float *g)
+{
+    return ed_k_energy_grad_f(c, Bm, vol, xs, g);
+}
+__device__ __forceinline__ void kern_hvp(const double *c, const double *Bm, double vol,
+                                         const double *xs, const double *dxs, double *o)
+{
+    ed_k_hvp(c, Bm, vol, xs, dxs, o);
+}
+__device__ __forceinline__ void kern_hvp(const float *c, const float *Bm, float vol,
+                                         const float *xs, const float *dxs, float *o)
+{
+    ed_k_hvp_f(c, Bm, vol, xs, dxs, o);
+}
+__device__ __forceinline__ void kern_diag_blocks(const double *c, const double *Bm, double vol,
+                                                 const double *xs, double *D)
+{
+    ed_k_hessian_diag_blocks(c, Bm, vol, xs, 0, D);
+}
+__device__ __forceinline__ void kern_diag_blocks(const float *c, const float *Bm, float vol,
+                                                 const float *xs, float *D)
+{
+    ed_k_hessian_diag_blocks_f(c, Bm, vol, xs, 0, D);
+}
+
+// Tet energy vol * Psi evaluated in double from (float) positions: the
+// float-mode forward monitors the true energy of its float iterates, so the
+// safeguard (a rise above 1e-13 |E|) means the same as on the CPU.
+template <class T>
+__device__ __forceinline__ double tet_energy_double(const double *c, const T *Bm, T vol,
+                                                    const T *xs)
+{
+    double xd[12], Bd[9], F[9], phi[3];
+    for (int i = 0; i < 12; i++)
+        xd[i] = (double)xs[i];
+    for (int i = 0; i < 9; i++)
+        Bd[i] = (double)Bm[i];
+    ed_k_deformation(xd, Bd, F);
+    if (ed_k_basis_energy(F, phi))
+        return INFINITY;
+    return (double)vol * (c[0] * phi[0] + c[1] * phi[1] + c[2] * phi[2]);
+}
+
+// Sums a and b over the block and adds them (one atomic each) to *ta, *tb.
+// Must be reached by every thread of the block.
+__device__ __forceinline__ void block_add(double a, double b, double *ta, double *tb)
+{
+#ifdef ED_GPU_EMULATE
+    /* threads run one after the other: add directly */
+    if (a != 0)
+        *ta += a;
+    if (tb && b != 0)
+        *tb += b;
+#else
+    __shared__ double sa[32], sb[32];
+    for (int o = 16; o > 0; o >>= 1) {
+        a += __shfl_down_sync(0xffffffffu, a, o);
+        b += __shfl_down_sync(0xffffffffu, b, o);
+    }
+    int lane = threadIdx.x & 31, w = threadIdx.x >> 5, nw = (blockDim.x + 31) >> 5;
+    if (lane == 0) {
+        sa[w] = a;
+        sb[w] = b;
+    }
+    __syncthreads();
+    if (w == 0) {
+        a = lane < nw ? sa[lane] : 0.0;
+        b = lane < nw ? sb[lane] : 0.0;
+        for (int o = 16; o > 0; o >>= 1) {
+            a += __shfl_down_sync(0xffffffffu, a, o);
+            b += __shfl_down_sync(0xffffffffu, b, o);
+        }
+        if (lane == 0) {
+            if (a != 0)
+                atomicAdd(ta, a);
+            if (tb && b != 0)
+                atomicAdd(tb, b);
+        }
+    }
+#endif
+}
+
+// Chebyshev weight, ed_cheb_omega of jacobi_precond.h with the same
+// operations in the same order and no contraction into FMAs: the weights
+// are bit-identical to the CPU's.
+__device__ __forceinline__ double cheb_omega(int it, double rho, double prev)
+{
+    if (it <= 1)
+        return 1.0;
+    double r2 = __dmul_rn(rho, rho);
+    if (it == 2)
+        return __ddiv_rn(2.0, __dsub_rn(2.0, r2));
+    return __ddiv_rn(4.0, __dsub_rn(4.0, __dmul_rn(r2, prev)));
+}
+
+// The CPU's "accel++; omega = accel > delay ? ed_cheb_omega(...) : 1",
+// done after each decision for the next step.
+__device__ __forceinline__ void next_omega(SampleCtl *c, const Params *p)
+{
+    c->accel++;
+    c->omega = c->accel > p->delay ? cheb_omega(c->accel - p->delay, p->rho, c->omega) : 1.0;
+}
+
+// Start of an inner solve from the evaluated slot 0: x_prev = x (aliased
+// slots), alpha = alpha0, acceleration restarted.
+__device__ __forceinline__ void begin_iter(SampleCtl *c, const Params *p)
+{
+    c->slot[S_XC] = 0;
+    c->slot[S_XP] = 0;
+    c->slot[S_XN] = 1;
+    c->slot[S_GC] = 0;
+    c->slot[S_GN] = 1;
+    c->alpha = p->alpha0;
+    c->accel = 0;
+    c->omega = 1.0;
+    c->resets = 0;
+    c->iters = 0;
+    next_omega(c, p);
+}
+
+// ---- vertex kernels --------------------------------------------------------
+
+// STEP: the Jacobi + Chebyshev step of forward_chebyshev.c / adjoint_chebyshev.c,
+//   x_out = omega (x - alpha D^-1 g - x_prev) + x_prev,
+// and, in both modes, g_out = -b at x_out with -b.x_out added to the
+// sample's En (b = f_ext for the forward, r for the adjoint, none if NULL).
+// !STEP: only the second part, at x_out as given (start of a solve).
+template <class T, bool STEP>
+__global__ void __launch_bounds__(TPB)
+    k_vec(SampleCtl *ctl, VRef<T> xc, VRef<T> xp, VRef<T> gc, const T *__restrict__ Dinv,
+          VRef<T> xo, VRef<T> go, const T *__restrict__ b, int nv)
+{
+    int j = blockIdx.y;
+    SampleCtl *c = ctl + j;
+    if (c->done)
+        return;
+    size_t n = 3 * (size_t)nv;
+    int v = blockIdx.x * blockDim.x + threadIdx.x;
+    double e = 0, ea = 0;
+    if (v < nv) {
+        T *xov = at(xo, c, j, n) + 3 * (size_t)v;
+        T *gov = at(go, c, j, n) + 3 * (size_t)v;
+        T xn[3];
+        if (STEP) {
+            const T *x = at(xc, c, j, n) + 3 * (size_t)v;
+            const T *xq = at(xp, c, j, n) + 3 * (size_t)v;
+            const T *g = at(gc, c, j, n) + 3 * (size_t)v;
+            const T *B = Dinv + ((size_t)j * nv + v) * 9;
+            T alpha = (T)c->alpha, omega = (T)c->omega;
+            T g0 = g[0], g1 = g[1], g2 = g[2];
+            T y[3] = {B[0] * g0 + B[1] * g1 + B[2] * g2, B[3] * g0 + B[4] * g1 + B[5] * g2,
+                      B[6] * g0 + B[7] * g1 + B[8] * g2};
+            for (int i = 0; i < 3; i++) {
+                T xh = x[i] - alpha * y[i];
+                xn[i] = omega * (xh - xq[i]) + xq[i];
+                xov[i] = xn[i];
+            }
+        } else {
+            for (int i = 0; i < 3; i++)
+                xn[i] = xov[i];
+        }
+        if (b) {
+            const T *bv = b + (size_t)j * n + 3 * (size_t)v;
+            for (int i = 0; i < 3; i++) {
+                gov[i] = -bv[i];
+                double w = (double)bv[i] * (double)xn[i];
+                e -= w;
+                ea += fabs(w);
+            }
+        } else {
+            for (int i = 0; i < 3; i++)
+                gov[i] = 0;
+        }
+    }
+    block_add(e, ea, &c->En, &c->Eabs);
+}
+
+// Gather variant: g[v] += sum over the tets at v of their stored results.
+template <class T>
+__global__ void __launch_bounds__(TPB)
+    k_gather(SampleCtl *ctl, const int *__restrict__ vptr, const int *__restrict__ vent,
+             const T *__restrict__ contrib, VRef<T> gr, int nv, int nt)
+{
+    int j = blockIdx.y;
+    SampleCtl *c = ctl + j;
+    if (c->done)
+        return;
+    int v = blockIdx.x * blockDim.x + threadIdx.x;
+    if (v >= nv)
+        return;
+    const T *cj = contrib + (size_t)j * 12 * nt;
+    T s0 = 0, s1 = 0, s2 = 0;
+    for (int q = vptr[v]; q < vptr[v + 1]; q++) {
+        int te = vent[q], t = te >> 2, a = te & 3;
+        s0 += cj[(size_t)(3 * a + 0) * nt + t];
+        s1 += cj[(size_t)(3 * a + 1) * nt + t];
+        s2 += cj[(size_t)(3 * a + 2) * nt + t];
+    }
+    T *g = at(gr, c, j, 3 * (size_t)nv) + 3 * (size_t)v;
+    g[0] += s0;
+    g[1] += s1;
+    g[2] += s2;
+}
+
+// ---- tet kernels -------------------------------------------------------------
+
+template <class T>
+__device__ __forceinline__ void load_tet(const DMesh<T> &m, int t, int *vv, T *Bm, T *c, T *vol)
+{
+    int4 tv = m.tet[t];
+    vv[0] = tv.x;
+    vv[1] = tv.y;
+    vv[2] = tv.z;
+    vv[3] = tv.w;
+    for (int e = 0; e < 9; e++)
+        Bm[e] = m.Bm[(size_t)e * m.nt + t];
+    T kt = m.k[t];
+    for (int i = 0; i < 3; i++)
+        c[i] = m.base[i] + kt * m.dir[i]; /* ed_coef */
+    *vol = m.vol[t];
+}
+
+template <class T>
+__device__ __forceinline__ void gather12(const T *x, const int *vv, T *xs)
+{
+    for (int a = 0; a < 4; a++)
+        for (int i = 0; i < 3; i++)
+            xs[3 * a + i] = x[3 * (size_t)vv[a] + i];
+}
+
+// Energy and gradient at x (ed_system_energy without the linear term, which
+// k_vec wrote): tets in blocks [0, nbt), then the sample's springs
+//   E += stiff/2 |x_v - anchor|^2,  g_v += stiff (x_v - anchor).
+// An inverted tet sets the sample's `bad` (energy +inf, as on the CPU).
+template <class T, bool GATHER>
+__global__ void __launch_bounds__(TPB_T)
+    k_tet_grad(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xr, VRef<T> gr, T *contrib,
+               int nbt)
+{
+    int j = blockIdx.y;
+    SampleCtl *c = ctl + j;
+    if (c->done)
+        return;
+    size_t n = 3 * (size_t)m.nv;
+    const T *x = at(xr, c, j, n);
+    T *g = at(gr, c, j, n);
+    double e = 0;
+    int bad = 0;
+    if ((int)blockIdx.x < nbt) {
+        int t = blockIdx.x * blockDim.x + threadIdx.x;
+        if (t < m.nt) {
+            int vv[4];
+            T Bm[9], cc[3], vol, xs[12], gl[12];
+            load_tet(m, t, vv, Bm, cc, &vol);
+            gather12(x, vv, xs);
+            T et = kern_energy_grad(cc, Bm, vol, xs, gl);
+            double ed;
+            if constexpr (sizeof(T) == sizeof(double)) {
+                ed = (double)et;
+            } else {
+                double cd[3];
+                double kd = (double)m.k[t];
+                for (int i = 0; i < 3; i++)
+                    cd[i] = m.based[i] + kd * m.dird[i];
+                ed = tet_energy_double(cd, Bm, vol, xs);
+            }
+            if (!isfinite(ed))
+                bad = 1;
+            else
+                e += ed;
+            if (GATHER) {
+                T *cj = contrib + (size_t)j * 12 * m.nt;
+                for (int q = 0; q < 12; q++)
+                    cj[(size_t)q * m.nt + t] = bad ? (T)0 : gl[q];
+            } else if (!bad) {
+                for (int a = 0; a < 4; a++)
+                    for (int i = 0; i < 3; i++)
+                        atomicAdd(&g[3 * (size_t)vv[a] + i], gl[3 * a + i]);
+            }
+        }
+    } else {
+        int s = sp.off[j] + (blockIdx.x - nbt) * blockDim.x + threadIdx.x;
+        if (s < sp.off[j + 1]) {
+            int v = sp.v[s];
+            T ks = sp.stiff[s];
+            for (int i = 0; i < 3; i++) {
+                T d = x[3 * (size_t)v + i] - sp.anchor[3 * (size_t)s + i];
+                e += 0.5 * (double)ks * (double)d * (double)d;
+                atomicAdd(&g[3 * (size_t)v + i], ks * d);
+            }
+        }
+    }
+    if (bad)
+        c->bad = 1;
+    block_add(e, 0.0, &c->En, nullptr);
+}
+
+// Hessian-vector product at the fixed state xf along v (ed_system_hvp):
+// g += H v, and 1/2 v.H v (per tet, summed in double) added to En, its
+// absolute value to Eabs. Springs: g_v += stiff v_v.
+template <class T, bool GATHER>
+__global__ void __launch_bounds__(TPB_T)
+    k_tet_hvp(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xf, VRef<T> vr, VRef<T> gr,
+              T *contrib, int nbt)
+{
+    int j = blockIdx.y;
+    SampleCtl *c = ctl + j;
+    if (c->done)
+        return;
+    size_t n = 3 * (size_t)m.nv;
+    const T *x = at(xf, c, j, n);
+    const T *vv_ = at(vr, c, j, n);
+    T *g = at(gr, c, j, n);
+    double q = 0, qa = 0;
+    if ((int)blockIdx.x < nbt) {
+        int t = blockIdx.x * blockDim.x + threadIdx.x;
+        if (t < m.nt) {
+            int vv[4];
+            T Bm[9], cc[3], vol, xs[12], ls[12], o[12];
+            load_tet(m, t, vv, Bm, cc, &vol);
+            gather12(x, vv, xs);
+            gather12(vv_, vv, ls);
+            kern_hvp(cc, Bm, vol, xs, ls, o);
+            double qt = 0;
+            for (int i = 0; i < 12; i++)
+                qt += (double)ls[i] * (double)o[i];
+            q += qt;
+            qa += fabs(qt);
+            if (GATHER) {
+                T *cj = contrib + (size_t)j * 12 * m.nt;
+                for (int i = 0; i < 12; i++)
+                    cj[(size_t)i * m.nt + t] = o[i];
+            } else {
+                for (int a = 0; a < 4; a++)
+                    for (int i = 0; i < 3; i++)
+                        atomicAdd(&g[3 * (size_t)vv[a] + i], o[3 * a + i]);
+            }
+        }
+    } else {
+        int s = sp.off[j] + (blockIdx.x - nbt) * blockDim.x + threadIdx.x;
+        if (s < sp.off[j + 1]) {
+            int v = sp.v[s];
+            T ks = sp.stiff[s];
+            for (int i = 0; i < 3; i++) {
+                T l = vv_[3 * (size_t)v + i], o = ks * l;
+                double qt = (double)l * (double)o;
+                q += qt;
+                qa += fabs(qt);
+                atomicAdd(&g[3 * (size_t)v + i], o);
+            }
+        }
+    }
+    block_add(0.5 * q, 0.5 * qa, &c->En, &c->Eabs);
+}
+
+// Block-Jacobi diagonal (ed_jacobi_blocks): per tet the 4 diagonal 3x3
+// blocks of its Hessian (not projected) summed into D (9 per vertex per
+// sample); springs add stiff to the diagonal.
+template <class T>
+__global__ void __launch_bounds__(TPB_T)
+    k_diag(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xr, T *D, int nbt)
+{
+    int j = blockIdx.y;
+    SampleCtl *c = ctl + j;
+    if (c->done)
+        return;
+    T *Dj = D + (size_t)j * 9 * m.nv;
+    if ((int)blockIdx.x < nbt) {
+        int t = blockIdx.x * blockDim.x + threadIdx.x;
+        if (t >= m.nt)
+            return;
+        const T *x = at(xr, c, j, 3 * (size_t)m.nv);
+        int vv[4];
+        T Bm[9], cc[3], vol, xs[12], Dl[36];
+        load_tet(m, t, vv, Bm, cc, &vol);
+        gather12(x, vv, xs);
+        kern_diag_blocks(cc, Bm, vol, xs, Dl);
+        for (int a = 0; a < 4; a++)
+            for (int e = 0; e < 9; e++)
+                atomicAdd(&Dj[9 * (size_t)vv[a] + e], Dl[9 * a + e]);
+    } else {
+        int s = sp.off[j] + (blockIdx.x - nbt) * blockDim.x + threadIdx.x;
+        if (s >= sp.off[j + 1])
+            return;
+        int v = sp.v[s];
+        for (int i = 0; i < 3; i++)
+            atomicAdd(&Dj[9 * (size_t)v + 4 * i], sp.stiff[s]);
+    }
+}
+
+// invert_spd3 of jacobi_precond.c: inverts a symmetric 3x3 block in place,
+// returns 0 if it is positive definite.
+__device__ __forceinline__ int invert_spd3(double *A)
+{
+    double a = A[0], b = A[1], c = A[2], d = A[4], e = A[5], f = A[8];
+    double m0 = a, m1 = a * d - b * b;
+    double det = a * (d * f - e * e) - b * (b * f - c * e) + c * (b * e - c * d);
+    if (!(m0 > 0 && m1 > 0 && det > 0))
+        return -1;
+    double inv[9] = {(d * f - e * e), (c * e - b * f), (b * e - c * d), 0, (a * f - c * c),
+                     (b * c - a * e), 0, 0, (a * d - b * b)};
+    inv[3] = inv[1];
+    inv[6] = inv[2];
+    inv[7] = inv[5];
+    for (int i = 0; i < 9; i++)
+        A[i] = inv[i] / det;
+    return 0;
+}
+
+// Inverts the summed blocks in place (in double), with the CPU's fallback:
+// a block that is not positive definite becomes diag(1/|D_ii|).
+template <class T>
+__global__ void __launch_bounds__(TPB) k_invert(SampleCtl *ctl, T *D, int nv, int *nfallback)
+{
+    int j = blockIdx.y;
+    if (ctl[j].done)
+        return;
+    int v = blockIdx.x * blockDim.x + threadIdx.x;
+    if (v >= nv)
+        return;
+    T *B = D + ((size_t)j * nv + v) * 9;
+    double A[9], save[9];
+    for (int i = 0; i < 9; i++)
+        A[i] = save[i] = (double)B[i];
+    if (invert_spd3(A)) {
+        atomicAdd(nfallback, 1);
+        for (int i = 0; i < 9; i++)
+            A[i] = 0;
+        for (int i = 0; i < 3; i++) {
+            double dii = fabs(save[4 * i]);
+            A[4 * i] = dii > 0 ? 1.0 / dii : 0.0;
+        }
+    }
+    for (int i = 0; i < 9; i++)
+        B[i] = (T)A[i];
+}
+
+// ---- helpers over all samples (no `done` test) --------------------------------
+
+// acc[j][idx] += sum_i a_i b_i (in double).
+template <class T>
+__global__ void __launch_bounds__(TPB)
+    k_dot(SampleCtl *ctl, VRef<T> ar, VRef<T> br, double *acc, int idx, int nv)
+{
+    int j = blockIdx.y;
+    const SampleCtl *c = ctl + j;
+    size_t n = 3 * (size_t)nv;
+    int v = blockIdx.x * blockDim.x + threadIdx.x;
+    double s = 0;
+    if (v < nv) {
+        const T *a = at(ar, c, j, n) + 3 * (size_t)v, *b = at(br, c, j, n) + 3 * (size_t)v;
+        for (int i = 0; i < 3; i++)
+            s += (double)a[i] * (double)b[i];
+    }
+    block_add(s, 0.0, &acc[j * NACC + idx], nullptr);
+}
+
+// out = a - b, acc[j][idx] += |out|^2 (d = x - x_prev of eq. 14).
+template <class T>
+__global__ void __launch_bounds__(TPB)
+    k_diff(SampleCtl *ctl, VRef<T> ar, VRef<T> br, VRef<T> outr, double *acc, int idx, int nv)
+{
+    int j = blockIdx.y;
+    const SampleCtl *c = ctl + j;
+    size_t n = 3 * (size_t)nv;
+    int v = blockIdx.x * blockDim.x + threadIdx.x;
+    double s = 0;
+    if (v < nv) {
+        const T *a = at(ar, c, j, n) + 3 * (size_t)v, *b = at(br, c, j, n) + 3 * (size_t)v;
+        T *o = at(outr, c, j, n) + 3 * (size_t)v;
+        for (int i = 0; i < 3; i++) {
+            T d = a[i] - b[i];
+            o[i] = d;
+            s += (double)d * (double)d;
+        }
+    }
+    block_add(s, 0.0, &acc[j * NACC + idx], nullptr);
+}
+
+// Warm starts (section 5.3), eta from the sample's control block:
+// mode 0: out = x + eta (x - xp) (all samples);
+// mode 1: out = x for the samples that restart (retry);
+// mode 2: out = eta x, or 0 where r = 0 (adjoint).
+template <class T>
+__global__ void __launch_bounds__(TPB)
+    k_warm(SampleCtl *ctl, VRef<T> xr, VRef<T> xpr, VRef<T> outr, int nv, int mode)
+{
+    int j = blockIdx.y;
+    const SampleCtl *c = ctl + j;
+    if (mode == 1 && !c->retry)
+        return;
+    int v = blockIdx.x * blockDim.x + threadIdx.x;
+    if (v >= nv)
+        return;
+    size_t n = 3 * (size_t)nv;
+    const T *x = at(xr, c, j, n) + 3 * (size_t)v;
+    T *o = at(outr, c, j, n) + 3 * (size_t)v;
+    if (mode == 0) {
+        const T *xp = at(xpr, c, j, n) + 3 * (size_t)v;
+        T eta = (T)c->eta;
+        for (int i = 0; i < 3; i++)
+            o[i] = x[i] + eta * (x[i] - xp[i]);
+    } else if (mode == 1) {
+        for (int i = 0; i < 3; i++)
+            o[i] = x[i];
+    } else {
+        T eta = (T)c->eta;
+        for (int i = 0; i < 3; i++)
+            o[i] = c->zero ? (T)0 : eta * x[i];
+    }
+}
+
+// out = src (all samples); with zero_flag, 0 where the sample's r = 0.
+template <class T>
+__global__ void __launch_bounds__(TPB)
+    k_copy(SampleCtl *ctl, VRef<T> src, VRef<T> dst, int nv, int zero_flag)
+{
+    int j = blockIdx.y;
+    const SampleCtl *c = ctl + j;
+    int v = blockIdx.x * blockDim.x + threadIdx.x;
+    if (v >= nv)
+        return;
+    size_t n = 3 * (size_t)nv;
+    const T *s = at(src, c, j, n) + 3 * (size_t)v;
+    T *d = at(dst, c, j, n) + 3 * (size_t)v;
+    int z = zero_flag && c->zero;
+    for (int i = 0; i < 3; i++)
+        d[i] = z ? (T)0 : s[i];
+}
+
+// Misfit (ed_misfit): acc[j][idx] += sum |x_v - y|^2 over the sample's
+// markers (in double); r (if non-NULL, zeroed) += S^T (S x - y).
+template <class T>
+__global__ void __launch_bounds__(TPB)
+    k_misfit(SampleCtl *ctl, const int *__restrict__ off, const int *__restrict__ mv,
+             const double *__restrict__ y, VRef<T> xr, T *r, double *acc, int idx, int nv)
+{
+    int j = blockIdx.y;
+    const SampleCtl *c = ctl + j;
+    size_t n = 3 * (size_t)nv;
+    const T *x = at(xr, c, j, n);
+    int q = off[j] + blockIdx.x * blockDim.x + threadIdx.x;
+    double s = 0;
+    if (q < off[j + 1]) {
+        int v = mv[q];
+        for (int i = 0; i < 3; i++) {
+            double d = (double)x[3 * (size_t)v + i] - y[3 * (size_t)q + i];
+            s += d * d;
+            if (r)
+                atomicAdd(&r[(size_t)j * n + 3 * (size_t)v + i], (T)d);
+        }
+    }
+    block_add(s, 0.0, &acc[j * NACC + idx], nullptr);
+}
+
+// Gradient contraction (ed_system_dgrad_dk_dot with w = -1, summed over
+// the samples that are ok): grad[t] = -sum_j g_t(x_j) . lam_j, where g_t is
+// the gradient of vol * sum_i dir_i phi_i. One thread per tet, looping
+// over the samples (no atomics, deterministic).
+template <class T>
+__global__ void __launch_bounds__(TPB_S)
+    k_dgrad(const SampleCtl *ctl, DMesh<T> m, const T *__restrict__ x, const T *__restrict__ lam,
+            double *grad, int J)
+{
+    int t = blockIdx.x * blockDim.x + threadIdx.x;
+    if (t >= m.nt)
+        return;
+    int vv[4];
+    T Bm[9], cc[3], vol;
+    load_tet(m, t, vv, Bm, cc, &vol);
+    size_t n = 3 * (size_t)m.nv;
+    double s = 0;
+    for (int j = 0; j < J; j++) {
+        if (!ctl[j].ok)
+            continue;
+        T xs[12], ls[12], gl[12];
+        gather12(x + (size_t)j * n, vv, xs);
+        gather12(lam + (size_t)j * n, vv, ls);
+        kern_energy_grad(m.dir, Bm, vol, xs, gl);
+        double sj = 0;
+        for (int i = 0; i < 12; i++)
+            sj += (double)gl[i] * (double)ls[i];
+        s += sj;
+    }
+    grad[t] = -s;
+}
+
+// ---- per-sample control kernels (one thread per sample) ----------------------
+
+// Start of a call: every sample active and ok, accumulators cleared.
+__global__ void k_reset(SampleCtl *ctl, int J)
+{
+    int j = blockIdx.x * blockDim.x + threadIdx.x;
+    if (j >= J)
+        return;
+    SampleCtl *c = ctl + j;
+    c->En = c->Eabs = 0;
+    c->done = c->bad = c->retry = c->zero = 0;
+    c->ok = 1;
+    c->resets = c->iters = 0;
+    c->eta = 0;
+}
+
+// eta of eq. 14 (ed_eta_linearized, clamped to [0, eta0] as fit_state.c's
+// eta_optimal), or the fixed one. acc holds d.d, hd.grad and hd.hd; En and
+// bad hold the energy evaluation at x (plus 1/2 d.Hd from the hvp, which is
+// finite exactly when x is not inverted).
+__global__ void k_eta(SampleCtl *ctl, const Params *p, const double *acc, int J)
+{
+    int j = blockIdx.x * blockDim.x + threadIdx.x;
+    if (j >= J)
+        return;
+    SampleCtl *c = ctl + j;
+    double eta;
+    if (p->eta_opt) {
+        const double *a = acc + j * NACC;
+        double dd = a[A_DD], num = -a[A_NUM], den = a[A_DEN];
+        if (dd == 0 || c->bad || !isfinite(c->En))
+            eta = 0;
+        else
+            eta = den > 0 ? num / den : 0;
+        if (!(eta > 0))
+            eta = 0;
+        if (eta > p->eta0)
+            eta = p->eta0;
+    } else {
+        eta = p->eta_fixed;
+    }
+    c->eta = eta;
+    c->En = c->Eabs = 0;
+    c->bad = 0;
+}
+
+// After the evaluation at the start of a solve.
+// phase 0 (forward, at the warm start): keep a finite start (held, done = 1,
+//   during the retry pass); an inverted one with eta > 0 retries from x
+//   with eta = 0 (fs_forward_trial); an inverted one at eta = 0 fails.
+// phase 1 (forward, after the retry pass): start the iteration of every
+//   sample that is ok.
+// phase 2 (adjoint, at the warm start): start the iteration (samples with
+//   r = 0 stay done).
+__global__ void k_start(SampleCtl *ctl, const Params *p, int J, int phase)
+{
+    int j = blockIdx.x * blockDim.x + threadIdx.x;
+    if (j >= J)
+        return;
+    SampleCtl *c = ctl + j;
+    double E = c->bad ? INFINITY : c->En;
+    if (phase == 0) {
+        c->retry = 0;
+        if (isfinite(E)) {
+            c->E = E;
+            c->done = 1;
+        } else if (c->eta > 0) {
+            c->retry = 1;
+            c->eta = 0;
+            c->done = 0;
+        } else {
+            c->ok = 0;
+            c->done = 1;
+        }
+    } else if (phase == 1) {
+        if (c->retry) {
+            if (isfinite(E))
+                c->E = E;
+            else
+                c->ok = 0;
+        }
+        c->done = !c->ok;
+        if (c->ok) {
+            begin_iter(c, p);
+        } else {
+            /* the trial of a failed sample is its (inverted) start, as on the CPU */
+            c->slot[S_XC] = 0;
+            c->slot[S_GC] = 0;
+        }
+    } else {
+        c->E = E;
+        c->done = c->zero;
+        begin_iter(c, p);
+    }
+    c->En = c->Eabs = 0;
+    c->bad = 0;
+}
+
+// The safeguard of forward_chebyshev.c / adjoint_chebyshev.c, per sample:
+// if !(E_new <= E + 1e-13 |E|) undo the step, restart the acceleration and
+// alpha *= 0.7 (stop after 50 + iters/4 resets); else accept it.
+__global__ void k_decide(SampleCtl *ctl, const Params *p, int J)
+{
+    int j = blockIdx.x * blockDim.x + threadIdx.x;
+    if (j >= J)
+        return;
+    SampleCtl *c = ctl + j;
+    if (c->done)
+        return;
+    double En = c->bad ? INFINITY : c->En;
+    double lim = __dadd_rn(c->E, __dmul_rn(p->tol_rel, fabs(c->E)));
+    if (p->tol_noise > 0)
+        lim += p->tol_noise * c->Eabs;
+    c->iters++;
+    if (!(En <= lim)) {
+        c->resets++;
+        c->alpha = __dmul_rn(c->alpha, 0.7);
+        c->accel = 0;
+        c->omega = 1.0;
+        c->slot[S_XP] = c->slot[S_XC];
+        if (c->resets > p->limit)
+            c->done = 1;
+    } else {
+        int xc = c->slot[S_XC], xn = c->slot[S_XN];
+        c->slot[S_XP] = xc;
+        c->slot[S_XC] = xn;
+        c->slot[S_XN] = 3 - xc - xn;
+        int gc = c->slot[S_GC];
+        c->slot[S_GC] = c->slot[S_GN];
+        c->slot[S_GN] = gc;
+        c->E = En;
+    }
+    next_omega(c, p);
+    c->En = c->Eabs = 0;
+    c->bad = 0;
+}
+
+// Adjoint start: r = 0 samples get lam = 0 and no iterations; eta from the host.
+__global__ void k_adj_begin(SampleCtl *ctl, const double *acc, const double *eta, int J)
+{
+    int j = blockIdx.x * blockDim.x + threadIdx.x;
+    if (j >= J)
+        return;
+    SampleCtl *c = ctl + j;
+    c->zero = acc[j * NACC + A_RN2] == 0;
+    c->done = c->zero;
+    c->eta = eta[j];
+}
+
+// End of a call: ok and the outputs.
+// mode 0 (forward): ok = started && |g|^2 finite && misfit finite;
+// mode 1 (adjoint): ok = r = 0 || |H lam - r|^2 finite.
+__global__ void k_finish(SampleCtl *ctl, const double *acc, SampleOut *out, int J, int mode)
+{
+    int j = blockIdx.x * blockDim.x + threadIdx.x;
+    if (j >= J)
+        return;
+    SampleCtl *c = ctl + j;
+    const double *a = acc + j * NACC;
+    double mis = 0.5 * a[A_MIS];
+    int ok;
+    if (mode == 0)
+        ok = c->ok && isfinite(a[A_RES2]) && isfinite(mis);
+    else
+        ok = c->zero || (c->ok && isfinite(a[A_RES2]));
+    c->ok = ok;
+    out[j].misfit = mis;
+    out[j].eta = c->eta;
+    out[j].ok = ok;
+    out[j].resets = c->resets;
+    out[j].iters = c->iters;
+    out[j].pad = 0;
+}
+
+} // namespace edg

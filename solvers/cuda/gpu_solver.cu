@@ -1,0 +1,898 @@
+// GPU Type-II solvers for all samples at once (API in gpu.h, kernels in
+// gpu_kernels.cuh).
+//
+// One call = a fixed sequence of launches into one stream, with a single
+// synchronisation at the end (to read back per-sample scalars or the
+// gradient). The inner loop is A (or B) repetitions of three kernels
+//   k_vec<STEP>  -> the Jacobi+Chebyshev step and the linear terms
+//   k_tet_*      -> elastic (and spring) energy/gradient or Hessian product
+//   k_decide     -> per-sample safeguard: accept, or undo and restart
+// replayed from CUDA graphs of GRAPH_BLOCK iterations when graphs are on.
+//
+// Precision. In double mode every step is the CPU's (forward_chebyshev.c,
+// adjoint_chebyshev.c, warm_start.c, fit_state.c), up to the order of
+// floating-point sums (atomics) and FMA contraction inside the kernels, so
+// results agree with the CPU to rounding (~1e-14 relative in the host
+// emulation, gpu_emulate.h), unless a safeguard test lands within rounding
+// of its threshold. The Chebyshev weights and the safeguard threshold are
+// computed with the CPU's operations, bit for bit. In float mode (use_float):
+//   - states, D^-1, gradients and Hessian products are float and use the
+//     ed_k_*_f kernels;
+//   - the forward energy that the safeguard monitors is evaluated per tet
+//     in double from the float positions (tet_energy_double), so the
+//     safeguard means what it means on the CPU;
+//   - the adjoint's quadratic is Q = -r.lam + 1/2 sum_t lam_t.(H_t lam_t),
+//     the per-tet products of float results summed in double; a rise
+//     counts only above 64 FLT_EPSILON sum_t |lam_t.H_t lam_t| / 2 (plus
+//     the CPU's 1e-13 |Q|), the float noise level of Q, since otherwise
+//     rounding alone would trigger resets and shrink alpha near convergence;
+//   - energies, quadratics, misfits and dot products accumulate in double.
+#ifdef ED_GPU_EMULATE
+#include "gpu_emulate.h" /* host emulation for machines without a GPU (CI) */
+#else
+#include <cuda_runtime.h>
+#endif
+#include <float.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <vector>
+
+extern "C" {
+#include "gpu.h"
+#include "log.h"
+}
+
+#include "gpu_kernels.cuh"
+
+using namespace edg;
+
+namespace {
+
+constexpr int GRAPH_BLOCK = 16; // iterations per CUDA graph
+constexpr int MAX_ALLOCS = 64;
+
+#define CK(call)                                                                                   \
+    do {                                                                                           \
+        cudaError_t e_ = (call);                                                                   \
+        if (e_ != cudaSuccess)                                                                     \
+            return ed_errf(err, "CUDA: %s: %s (%s:%d)", #call, cudaGetErrorString(e_), __FILE__,   \
+                           __LINE__);                                                              \
+    } while (0)
+
+static inline unsigned nblk(long n, int tpb) { return (unsigned)((n + tpb - 1) / tpb); }
+
+// Common (precision-independent) part of a context.
+struct Base {
+    int use_float = 0;
+    int J = 0, nv = 0, nt = 0;
+    size_t n = 0; // 3 nv
+    int nspr = 0, max_spr = 0, nmk = 0, max_mk = 0;
+    int gather = 0, graphs = 1;
+    cudaStream_t st = nullptr;
+    cudaEvent_t e0 = nullptr, e1 = nullptr;
+    void *allocs[MAX_ALLOCS];
+    int nalloc = 0;
+    ed_gpu_stats stats;
+    double cur_bytes = 0; // bytes of the current call
+    long launches = 0;    // kernels launched (or replayed) in total
+    int have_ck = 0;
+    std::vector<int> res_fwd, res_adj; // per-sample resets of the last calls
+    virtual ~Base() {}
+};
+
+template <class T> struct Ctx : Base {
+    // mesh and data
+    int4 *tet = nullptr;
+    T *Bm = nullptr, *vol = nullptr, *k = nullptr;
+    double base[3], dir[3];
+    int *vptr = nullptr, *vent = nullptr;
+    T *contrib = nullptr; // gather variant: 12 nt per sample
+    int *spr_off = nullptr, *spr_v = nullptr;
+    T *spr_a = nullptr, *spr_k = nullptr;
+    int *mk_off = nullptr, *mk_v = nullptr;
+    double *mk_y = nullptr;
+    T *fext = nullptr;
+    // states (J n each): accepted, previous, trial, adjoint, adjoint's copy of x
+    T *x = nullptr, *xprev = nullptr, *xt = nullptr, *lam = nullptr, *xa = nullptr;
+    T *ck_x = nullptr, *ck_xprev = nullptr, *ck_lam = nullptr;
+    // workspace
+    T *P3 = nullptr, *P2 = nullptr, *Dinv = nullptr, *r = nullptr, *aux = nullptr;
+    SampleCtl *ctl = nullptr;
+    Params *prm = nullptr;
+    double *acc = nullptr, *eta = nullptr, *grad = nullptr;
+    SampleOut *out = nullptr;
+    int *nfallback = nullptr;
+    // pinned host staging
+    Params *h_prm = nullptr;
+    T *h_k = nullptr;
+    double *h_eta = nullptr, *h_grad = nullptr;
+    SampleOut *h_out = nullptr;
+    // CUDA graphs of GRAPH_BLOCK iterations: [0] forward, [1] adjoint
+    cudaGraphExec_t gexec[2] = {nullptr, nullptr};
+    long g_launches[2] = {0, 0};
+    double g_bytes[2] = {0, 0};
+
+    ~Ctx() override
+    {
+        for (int m = 0; m < 2; m++)
+            if (gexec[m])
+                cudaGraphExecDestroy(gexec[m]);
+        for (int i = 0; i < nalloc; i++)
+            cudaFree(allocs[i]);
+        if (h_prm)
+            cudaFreeHost(h_prm);
+        if (h_k)
+            cudaFreeHost(h_k);
+        if (h_eta)
+            cudaFreeHost(h_eta);
+        if (h_grad)
+            cudaFreeHost(h_grad);
+        if (h_out)
+            cudaFreeHost(h_out);
+        if (e0)
+            cudaEventDestroy(e0);
+        if (e1)
+            cudaEventDestroy(e1);
+        if (st)
+            cudaStreamDestroy(st);
+    }
+
+    DMesh<T> mesh() const
+    {
+        DMesh<T> m;
+        m.tet = tet;
+        m.Bm = Bm;
+        m.vol = vol;
+        m.k = k;
+        m.nt = nt;
+        m.nv = nv;
+        for (int i = 0; i < 3; i++) {
+            m.base[i] = (T)base[i];
+            m.dir[i] = (T)dir[i];
+            m.based[i] = base[i];
+            m.dird[i] = dir[i];
+        }
+        return m;
+    }
+    DSprings<T> springs() const { return DSprings<T>{spr_off, spr_v, spr_a, spr_k}; }
+};
+
+} // namespace
+
+struct ed_gpu {
+    Base *b;
+};
+
+namespace {
+
+template <class P> static int dalloc(Base &c, P **p, size_t count, ed_err *err)
+{
+    *p = nullptr;
+    if (c.nalloc >= MAX_ALLOCS)
+        return ed_errf(err, "GPU: too many allocations");
+    void *q = nullptr;
+    cudaError_t e = cudaMalloc(&q, (count ? count : 1) * sizeof(P));
+    if (e != cudaSuccess)
+        return ed_errf(err, "CUDA: allocating %zu bytes on the device: %s", count * sizeof(P),
+                       cudaGetErrorString(e));
+    c.allocs[c.nalloc++] = q;
+    *p = (P *)q;
+    return 0;
+}
+
+template <class P> static int upload(P *d, const P *h, size_t count, ed_err *err)
+{
+    CK(cudaMemcpy(d, h, count * sizeof(P), cudaMemcpyHostToDevice));
+    return 0;
+}
+
+// Launches a kernel into the context's stream, counting it and its traffic.
+template <class... P, class... A>
+static int launch(Base &c, void (*kern)(P...), dim3 grid, int tpb, double bytes, ed_err *err,
+                  A... args)
+{
+    if (grid.x == 0 || grid.y == 0)
+        return 0;
+#ifdef ED_GPU_EMULATE
+    ed_emu_launch(kern, grid, tpb, args...);
+#else
+    kern<<<grid, tpb, 0, c.st>>>(args...);
+#endif
+    c.launches++;
+    c.cur_bytes += bytes;
+    CK(cudaGetLastError());
+    return 0;
+}
+
+// ---- traffic estimates (bytes loaded + stored; atomics count twice) ---------
+template <class T> struct Traffic {
+    static constexpr double S = sizeof(T);
+    // per (sample, vertex) of k_vec: the step reads x, x_prev, g, D^-1 and
+    // writes x_new (21 S), else x is read (3 S); b is read (3 S) and g written (3 S)
+    static double vec(bool step, bool lin) { return (step ? 21 : 3) * S + (lin ? 3 * S : 0) + 3 * S; }
+    // per (sample, tet) of the tet kernels: indices, Bm, vol, k, gathered
+    // vectors, then the 12 results (atomic: load + store; gather: store)
+    static double tet(int nvec, bool gather) { return 16 + 11 * S + 12 * S * nvec + (gather ? 12 : 24) * S; }
+    static double spring(int nvec) { return 4 + 4 * S + 3 * S * nvec + 6 * S; }
+    static double gatherk(int nv, int nt) { return nv * (8 + 6 * S) + 4.0 * nt * (4 + 3 * S); }
+};
+
+// One pass of a tet kernel over all samples: energy + gradient at x into g
+// (hvp = 0), or g += H(xfix) x (hvp = 1); then, in the gather variant, the
+// per-vertex sums.
+template <class T>
+static int tet_pass(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, ed_err *err)
+{
+    typedef Traffic<T> Tr;
+    const int J = c.J, nv = c.nv, nt = c.nt;
+    const unsigned nbt = nblk(nt, TPB_T), nbs = nblk(c.max_spr, TPB_T);
+    const dim3 gt(nbt + nbs, J);
+    double bytes = (double)J * nt * Tr::tet(hvp ? 2 : 1, c.gather) + (double)c.nspr * Tr::spring(1);
+    DMesh<T> m = c.mesh();
+    DSprings<T> sp = c.springs();
+    int rc;
+    if (!hvp && c.gather)
+        rc = launch(c, k_tet_grad<T, true>, gt, TPB_T, bytes, err, c.ctl, m, sp, x, g, c.contrib, (int)nbt);
+    else if (!hvp)
+        rc = launch(c, k_tet_grad<T, false>, gt, TPB_T, bytes, err, c.ctl, m, sp, x, g, c.contrib, (int)nbt);
+    else if (c.gather)
+        rc = launch(c, k_tet_hvp<T, true>, gt, TPB_T, bytes, err, c.ctl, m, sp, xfix, x, g, c.contrib, (int)nbt);
+    else
+        rc = launch(c, k_tet_hvp<T, false>, gt, TPB_T, bytes, err, c.ctl, m, sp, xfix, x, g, c.contrib, (int)nbt);
+    if (rc)
+        return -1;
+    if (!c.gather)
+        return 0;
+    return launch(c, k_gather<T>, dim3(nblk(nv, TPB), J), TPB, (double)J * Tr::gatherk(nv, nt), err,
+                  c.ctl, (const int *)c.vptr, (const int *)c.vent, (const T *)c.contrib, g, nv, nt);
+}
+
+// One inner iteration for all samples (mode 0 forward, 1 adjoint).
+template <class T> static int iteration(Ctx<T> &c, int mode, ed_err *err)
+{
+    typedef Traffic<T> Tr;
+    const int J = c.J, nv = c.nv;
+    VRef<T> xc = vslot(c.P3, 3, S_XC), xp = vslot(c.P3, 3, S_XP), xn = vslot(c.P3, 3, S_XN);
+    VRef<T> gcur = vslot(c.P2, 2, S_GC), gnew = vslot(c.P2, 2, S_GN);
+    const T *b = mode == 0 ? c.fext : c.r;
+    if (launch(c, k_vec<T, true>, dim3(nblk(nv, TPB), J), TPB, (double)J * nv * Tr::vec(true, true),
+               err, c.ctl, xc, xp, gcur, (const T *)c.Dinv, xn, gnew, b, nv) ||
+        tet_pass(c, mode, vfixed(c.xa, 1, 0), xn, gnew, err))
+        return -1;
+    return launch(c, k_decide, dim3(nblk(J, TPB_S)), TPB_S, (double)J * 2 * sizeof(SampleCtl),
+                  err, c.ctl, (const Params *)c.prm, J);
+}
+
+// Captures GRAPH_BLOCK iterations into c.gexec[mode], once: every kernel
+// argument is fixed for the context's lifetime (per-call values live in
+// device memory). If the capture itself fails, graphs are switched off
+// and the loop runs from plain launches (nothing was executed meanwhile).
+template <class T> static int capture(Ctx<T> &c, int mode, ed_err *err)
+{
+    long l0 = c.launches;
+    double b0 = c.cur_bytes;
+    cudaGraph_t graph = nullptr;
+    cudaError_t ce = cudaStreamBeginCapture(c.st, cudaStreamCaptureModeThreadLocal);
+    int rc = 0;
+    if (ce == cudaSuccess) {
+        for (int i = 0; i < GRAPH_BLOCK && !rc; i++)
+            rc = iteration(c, mode, err);
+        ce = cudaStreamEndCapture(c.st, &graph);
+    }
+    if (ce == cudaSuccess && !rc)
+        ce = cudaGraphInstantiate(&c.gexec[mode], graph, 0);
+    if (graph)
+        cudaGraphDestroy(graph);
+    c.g_launches[mode] = c.launches - l0;
+    c.g_bytes[mode] = c.cur_bytes - b0;
+    c.launches = l0;
+    c.cur_bytes = b0;
+    if (ce != cudaSuccess || rc) {
+        (void)cudaGetLastError(); // a failed capture is not a sticky error
+        c.gexec[mode] = nullptr;
+        c.graphs = 0;
+        ed_log(1, "GPU: CUDA graph capture failed (%s%s); using plain launches",
+               ce != cudaSuccess ? cudaGetErrorString(ce) : "", rc && err ? err->msg : "");
+    }
+    return 0;
+}
+
+// Runs `iters` iterations of the inner loop (mode 0 forward, 1 adjoint).
+template <class T> static int run_iterations(Ctx<T> &c, int mode, int iters, ed_err *err)
+{
+    int done = 0;
+    if (c.graphs && iters >= GRAPH_BLOCK) {
+        if (!c.gexec[mode] && capture(c, mode, err))
+            return -1;
+        for (; c.gexec[mode] && done + GRAPH_BLOCK <= iters; done += GRAPH_BLOCK) {
+            CK(cudaGraphLaunch(c.gexec[mode], c.st));
+            c.launches += c.g_launches[mode];
+            c.cur_bytes += c.g_bytes[mode];
+        }
+    }
+    for (; done < iters; done++)
+        if (iteration(c, mode, err))
+            return -1;
+    return 0;
+}
+
+template <class T> static void drop_graphs(Ctx<T> &c)
+{
+    for (int m = 0; m < 2; m++)
+        if (c.gexec[m]) {
+            cudaGraphExecDestroy(c.gexec[m]);
+            c.gexec[m] = nullptr;
+        }
+}
+
+// Block-Jacobi D^-1 at x for the active samples (ed_jacobi_blocks).
+template <class T> static int jacobi_blocks(Ctx<T> &c, VRef<T> x, ed_err *err)
+{
+    const int J = c.J, nv = c.nv, nt = c.nt;
+    const unsigned nbt = nblk(nt, TPB_T), nbs = nblk(c.max_spr, TPB_T);
+    const double S = sizeof(T);
+    CK(cudaMemsetAsync(c.Dinv, 0, sizeof(T) * 9 * (size_t)nv * J, c.st));
+    if (launch(c, k_diag<T>, dim3(nbt + nbs, J), TPB_T,
+               (double)J * nt * (16 + 23 * S + 72 * S) + J * 9.0 * nv * S, err, c.ctl, c.mesh(),
+               c.springs(), x, c.Dinv, (int)nbt))
+        return -1;
+    return launch(c, k_invert<T>, dim3(nblk(nv, TPB), J), TPB, (double)J * nv * 18 * S, err,
+                  c.ctl, c.Dinv, nv, c.nfallback);
+}
+
+// Energy (forward) or quadratic (adjoint) evaluation at a start state:
+// g = -b at x (-b.x into En), then the tet kernel's part.
+template <class T>
+static int evaluate(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, const T *b,
+                    ed_err *err)
+{
+    typedef Traffic<T> Tr;
+    const int J = c.J, nv = c.nv;
+    VRef<T> unused = vfixed(c.P3, 3, 0);
+    if (launch(c, k_vec<T, false>, dim3(nblk(nv, TPB), J), TPB,
+               (double)J * nv * Tr::vec(false, b != nullptr), err, c.ctl, unused, unused, unused,
+               (const T *)c.Dinv, x, g, b, nv))
+        return -1;
+    return tet_pass(c, hvp, xfix, x, g, err);
+}
+
+template <class T> static int upload_k(Ctx<T> &c, const double *k, ed_err *err)
+{
+    for (int t = 0; t < c.nt; t++)
+        c.h_k[t] = (T)k[t];
+    CK(cudaMemcpyAsync(c.k, c.h_k, sizeof(T) * c.nt, cudaMemcpyHostToDevice, c.st));
+    return 0;
+}
+
+template <class T>
+static int upload_params(Ctx<T> &c, const ed_cheb_params *p, int iters, double tol_noise,
+                         int eta_opt, double eta_fixed, double eta0, ed_err *err)
+{
+    Params *h = c.h_prm;
+    memset(h, 0, sizeof *h);
+    h->alpha0 = p->alpha;
+    h->rho = p->rho;
+    h->delay = p->delay;
+    h->limit = 50 + iters / 4;
+    h->tol_rel = 1e-13;
+    h->tol_noise = tol_noise;
+    h->eta_opt = eta_opt;
+    h->eta_fixed = eta_fixed;
+    h->eta0 = eta0;
+    CK(cudaMemcpyAsync(c.prm, h, sizeof *h, cudaMemcpyHostToDevice, c.st));
+    return 0;
+}
+
+// ---- the calls -----------------------------------------------------------------
+
+template <class T>
+static int create(Ctx<T> &c, const ed_system *sys, ed_err *err)
+{
+    const ed_mesh *m = sys->mesh;
+    const ed_dataset *ds = sys->ds;
+    const int J = c.J = sys->nsamples, nv = c.nv = m->nv, nt = c.nt = m->nt;
+    const size_t n = c.n = 3 * (size_t)nv;
+    if (J < 1 || J > 65535)
+        return ed_errf(err, "GPU: %d samples (1 to 65535 supported)", J);
+    if (nt < 1 || (long)nt * 4 > 0x7fffffffL)
+        return ed_errf(err, "GPU: %d tets not supported", nt);
+    CK(cudaStreamCreateWithFlags(&c.st, cudaStreamNonBlocking));
+    CK(cudaEventCreate(&c.e0));
+    CK(cudaEventCreate(&c.e1));
+    for (int i = 0; i < 3; i++) {
+        c.base[i] = ds->mat.base[i];
+        c.dir[i] = ds->mat.dir[i];
+    }
+    // mesh
+    {
+        std::vector<int4> tv(nt);
+        std::vector<T> bm(9 * (size_t)nt), vol(nt);
+        for (int t = 0; t < nt; t++) {
+            const int *q = m->tet + 4 * (size_t)t;
+            tv[t] = make_int4(q[0], q[1], q[2], q[3]);
+            for (int e = 0; e < 9; e++)
+                bm[(size_t)e * nt + t] = (T)m->Bm[9 * (size_t)t + e];
+            vol[t] = (T)m->vol[t];
+        }
+        if (dalloc(c, &c.tet, nt, err) || dalloc(c, &c.Bm, 9 * (size_t)nt, err) ||
+            dalloc(c, &c.vol, nt, err) || dalloc(c, &c.k, nt, err) ||
+            upload(c.tet, tv.data(), nt, err) || upload(c.Bm, bm.data(), 9 * (size_t)nt, err) ||
+            upload(c.vol, vol.data(), nt, err))
+            return -1;
+        // vertex -> (tet, corner) table for the gather variant
+        std::vector<int> ptr(nv + 1, 0), ent(4 * (size_t)nt);
+        for (size_t q = 0; q < 4 * (size_t)nt; q++)
+            ptr[m->tet[q] + 1]++;
+        for (int v = 0; v < nv; v++)
+            ptr[v + 1] += ptr[v];
+        std::vector<int> fill(ptr.begin(), ptr.end() - 1);
+        for (int t = 0; t < nt; t++)
+            for (int a = 0; a < 4; a++)
+                ent[fill[m->tet[4 * (size_t)t + a]]++] = 4 * t + a;
+        if (dalloc(c, &c.vptr, nv + 1, err) || dalloc(c, &c.vent, 4 * (size_t)nt, err) ||
+            upload(c.vptr, ptr.data(), nv + 1, err) || upload(c.vent, ent.data(), 4 * (size_t)nt, err))
+            return -1;
+    }
+    // springs, markers, f_ext
+    {
+        std::vector<int> soff(J + 1, 0), moff(J + 1, 0), sv, mv;
+        std::vector<T> sa, sk;
+        std::vector<double> my;
+        std::vector<T> fe(n * J);
+        for (int j = 0; j < J; j++) {
+            const ed_sample *s = &ds->samples[j];
+            for (int q = 0; q < s->nspring; q++) {
+                sv.push_back(s->spring_v[q]);
+                for (int i = 0; i < 3; i++)
+                    sa.push_back((T)s->anchor[3 * q + i]);
+                sk.push_back((T)s->stiffness[q]);
+            }
+            for (int q = 0; q < s->nmarker; q++) {
+                mv.push_back(s->marker_v[q]);
+                for (int i = 0; i < 3; i++)
+                    my.push_back(s->marker[3 * q + i]);
+            }
+            soff[j + 1] = soff[j] + s->nspring;
+            moff[j + 1] = moff[j] + s->nmarker;
+            if (s->nspring > c.max_spr)
+                c.max_spr = s->nspring;
+            if (s->nmarker > c.max_mk)
+                c.max_mk = s->nmarker;
+            for (size_t i = 0; i < n; i++)
+                fe[(size_t)j * n + i] = (T)sys->fext[j][i];
+        }
+        c.nspr = soff[J];
+        c.nmk = moff[J];
+        if (dalloc(c, &c.spr_off, J + 1, err) || dalloc(c, &c.spr_v, sv.size(), err) ||
+            dalloc(c, &c.spr_a, sa.size(), err) || dalloc(c, &c.spr_k, sk.size(), err) ||
+            dalloc(c, &c.mk_off, J + 1, err) || dalloc(c, &c.mk_v, mv.size(), err) ||
+            dalloc(c, &c.mk_y, my.size(), err) || dalloc(c, &c.fext, n * J, err) ||
+            upload(c.spr_off, soff.data(), J + 1, err) || upload(c.mk_off, moff.data(), J + 1, err) ||
+            upload(c.fext, fe.data(), n * J, err))
+            return -1;
+        if ((sv.size() && (upload(c.spr_v, sv.data(), sv.size(), err) ||
+                           upload(c.spr_a, sa.data(), sa.size(), err) ||
+                           upload(c.spr_k, sk.data(), sk.size(), err))) ||
+            (mv.size() && (upload(c.mk_v, mv.data(), mv.size(), err) ||
+                           upload(c.mk_y, my.data(), my.size(), err))))
+            return -1;
+    }
+    // states and workspace
+    size_t Jn = n * J;
+    if (dalloc(c, &c.x, Jn, err) || dalloc(c, &c.xprev, Jn, err) || dalloc(c, &c.xt, Jn, err) ||
+        dalloc(c, &c.lam, Jn, err) || dalloc(c, &c.xa, Jn, err) || dalloc(c, &c.ck_x, Jn, err) ||
+        dalloc(c, &c.ck_xprev, Jn, err) || dalloc(c, &c.ck_lam, Jn, err) ||
+        dalloc(c, &c.P3, 3 * Jn, err) || dalloc(c, &c.P2, 2 * Jn, err) ||
+        dalloc(c, &c.Dinv, 3 * Jn, err) || dalloc(c, &c.r, Jn, err) || dalloc(c, &c.aux, Jn, err) ||
+        dalloc(c, &c.ctl, J, err) || dalloc(c, &c.prm, 1, err) ||
+        dalloc(c, &c.acc, (size_t)NACC * J, err) || dalloc(c, &c.eta, J, err) ||
+        dalloc(c, &c.grad, nt, err) || dalloc(c, &c.out, J, err) || dalloc(c, &c.nfallback, 1, err))
+        return -1;
+    CK(cudaMallocHost((void **)&c.h_prm, sizeof(Params)));
+    CK(cudaMallocHost((void **)&c.h_k, sizeof(T) * nt));
+    CK(cudaMallocHost((void **)&c.h_eta, sizeof(double) * J));
+    CK(cudaMallocHost((void **)&c.h_grad, sizeof(double) * nt));
+    CK(cudaMallocHost((void **)&c.h_out, sizeof(SampleOut) * J));
+    CK(cudaMemset(c.ctl, 0, sizeof(SampleCtl) * J));
+    CK(cudaMemset(c.lam, 0, sizeof(T) * Jn));
+    CK(cudaMemset(c.P3, 0, sizeof(T) * 3 * Jn));
+    CK(cudaMemset(c.P2, 0, sizeof(T) * 2 * Jn));
+    {
+        std::vector<T> X(Jn);
+        for (int j = 0; j < J; j++)
+            for (size_t i = 0; i < n; i++)
+                X[(size_t)j * n + i] = (T)m->X[i];
+        if (upload(c.x, X.data(), Jn, err) || upload(c.xprev, X.data(), Jn, err) ||
+            upload(c.xt, X.data(), Jn, err))
+            return -1;
+    }
+    // the plain copies and memsets above ran in the legacy stream, which the
+    // context's (non-blocking) stream does not wait for
+    CK(cudaDeviceSynchronize());
+    c.res_fwd.assign(J, 0);
+    c.res_adj.assign(J, 0);
+    memset(&c.stats, 0, sizeof c.stats);
+    return 0;
+}
+
+template <class T>
+static int set_variant(Ctx<T> &c, int gather, int graphs, ed_err *err)
+{
+    if (gather && !c.contrib &&
+        dalloc(c, &c.contrib, 12 * (size_t)c.nt * c.J, err))
+        return -1;
+    if (gather != c.gather)
+        drop_graphs(c); // the captured kernels differ
+    c.gather = gather != 0;
+    c.graphs = graphs != 0;
+    return 0;
+}
+
+template <class T>
+static int states_io(Ctx<T> &c, double *const *h, T *d, int to_device, ed_err *err)
+{
+    // through the context's stream (ordered with its kernels), one sample at a time
+    std::vector<T> buf(c.n);
+    for (int j = 0; j < c.J; j++) {
+        T *dj = d + (size_t)j * c.n;
+        if (to_device) {
+            for (size_t i = 0; i < c.n; i++)
+                buf[i] = (T)h[j][i];
+            CK(cudaMemcpyAsync(dj, buf.data(), sizeof(T) * c.n, cudaMemcpyHostToDevice, c.st));
+            CK(cudaStreamSynchronize(c.st));
+        } else {
+            CK(cudaMemcpyAsync(buf.data(), dj, sizeof(T) * c.n, cudaMemcpyDeviceToHost, c.st));
+            CK(cudaStreamSynchronize(c.st));
+            for (size_t i = 0; i < c.n; i++)
+                h[j][i] = (double)buf[i];
+        }
+    }
+    return 0;
+}
+
+// Sync, read back the outputs, time the call.
+template <class T> static int finish_call(Ctx<T> &c, int fwd, ed_err *err)
+{
+    CK(cudaEventRecord(c.e1, c.st));
+    CK(cudaMemcpyAsync(c.h_out, c.out, sizeof(SampleOut) * c.J, cudaMemcpyDeviceToHost, c.st));
+    if (!fwd)
+        CK(cudaMemcpyAsync(c.h_grad, c.grad, sizeof(double) * c.nt, cudaMemcpyDeviceToHost, c.st));
+    CK(cudaStreamSynchronize(c.st));
+    float ms = 0;
+    CK(cudaEventElapsedTime(&ms, c.e0, c.e1));
+    long resets = 0;
+    for (int j = 0; j < c.J; j++) {
+        (fwd ? c.res_fwd : c.res_adj)[j] = c.h_out[j].resets;
+        resets += c.h_out[j].resets;
+    }
+    if (fwd) {
+        c.stats.forward_s += ms * 1e-3;
+        c.stats.bytes_forward += c.cur_bytes;
+        c.stats.resets_forward += resets;
+    } else {
+        c.stats.adjoint_s += ms * 1e-3;
+        c.stats.bytes_adjoint += c.cur_bytes;
+        c.stats.resets_adjoint += resets;
+    }
+    c.stats.launches = c.launches;
+    c.cur_bytes = 0;
+    return 0;
+}
+
+template <class T>
+static int forward_trial(Ctx<T> &c, const double *k, int iters, const ed_cheb_params *p,
+                         int eta_opt, double eta_fixed, double eta0, double *misfit,
+                         double *eta_used, int *ok, ed_err *err)
+{
+    const int J = c.J, nv = c.nv;
+    const double S = sizeof(T);
+    const dim3 gv(nblk(nv, TPB), J), gs(nblk(J, TPB_S));
+    if (iters < 0)
+        iters = 0;
+    c.cur_bytes = 0;
+    if (upload_k(c, k, err) || upload_params(c, p, iters, 0.0, eta_opt, eta_fixed, eta0, err))
+        return -1;
+    CK(cudaEventRecord(c.e0, c.st));
+    CK(cudaMemsetAsync(c.acc, 0, sizeof(double) * NACC * J, c.st));
+    if (launch(c, k_reset, gs, TPB_S, 0, err, c.ctl, J))
+        return -1;
+    VRef<T> X = vfixed(c.x, 1, 0), XP = vfixed(c.xprev, 1, 0), D = vfixed(c.aux, 1, 0);
+    VRef<T> P3_0 = vfixed(c.P3, 3, 0), P2_0 = vfixed(c.P2, 2, 0), P2_1 = vfixed(c.P2, 2, 1);
+    if (eta_opt) {
+        // eq. 14: d = x - x_prev, grad E(x), H(x) d, then the dot products
+        if (launch(c, k_diff<T>, gv, TPB, (double)J * nv * 9 * S, err, c.ctl, X, XP, D, c.acc,
+                   (int)A_DD, nv) ||
+            evaluate(c, 0, X, X, P2_1, (const T *)c.fext, err) ||
+            evaluate(c, 1, X, D, P2_0, (const T *)nullptr, err) ||
+            launch(c, k_dot<T>, gv, TPB, (double)J * nv * 6 * S, err, c.ctl, P2_0, P2_1, c.acc,
+                   (int)A_NUM, nv) ||
+            launch(c, k_dot<T>, gv, TPB, (double)J * nv * 6 * S, err, c.ctl, P2_0, P2_0, c.acc,
+                   (int)A_DEN, nv))
+            return -1;
+    }
+    if (launch(c, k_eta, gs, TPB_S, 0, err, c.ctl, (const Params *)c.prm, (const double *)c.acc, J))
+        return -1;
+    // warm start, its energy; restart from x where it is inverted
+    if (launch(c, k_warm<T>, gv, TPB, (double)J * nv * 9 * S, err, c.ctl, X, XP, P3_0, nv, 0) ||
+        evaluate(c, 0, X, P3_0, P2_0, (const T *)c.fext, err) ||
+        launch(c, k_start, gs, TPB_S, 0, err, c.ctl, (const Params *)c.prm, J, 0) ||
+        launch(c, k_warm<T>, gv, TPB, 0, err, c.ctl, X, XP, P3_0, nv, 1) ||
+        evaluate(c, 0, X, P3_0, P2_0, (const T *)c.fext, err) ||
+        launch(c, k_start, gs, TPB_S, 0, err, c.ctl, (const Params *)c.prm, J, 1))
+        return -1;
+    // D^-1 at the start, then the iterations
+    if (jacobi_blocks(c, vslot(c.P3, 3, S_XC), err) || run_iterations(c, 0, iters, err))
+        return -1;
+    // trial state out of the pool, residual check, misfit
+    VRef<T> XT = vfixed(c.xt, 1, 0);
+    if (launch(c, k_copy<T>, gv, TPB, (double)J * nv * 6 * S, err, c.ctl, vslot(c.P3, 3, S_XC),
+               XT, nv, 0) ||
+        launch(c, k_dot<T>, gv, TPB, (double)J * nv * 3 * S, err, c.ctl, vslot(c.P2, 2, S_GC),
+               vslot(c.P2, 2, S_GC), c.acc, (int)A_RES2, nv) ||
+        (c.max_mk > 0 &&
+         launch(c, k_misfit<T>, dim3(nblk(c.max_mk, TPB), J), TPB, (double)c.nmk * (4 + 24 + 3 * S),
+                err, c.ctl, (const int *)c.mk_off, (const int *)c.mk_v, (const double *)c.mk_y, XT,
+                (T *)nullptr, c.acc, (int)A_MIS, nv)) ||
+        launch(c, k_finish, gs, TPB_S, 0, err, c.ctl, (const double *)c.acc, c.out, J, 0))
+        return -1;
+    if (finish_call(c, 1, err))
+        return -1;
+    for (int j = 0; j < J; j++) {
+        if (misfit)
+            misfit[j] = c.h_out[j].misfit;
+        if (eta_used)
+            eta_used[j] = c.h_out[j].eta;
+        if (ok)
+            ok[j] = c.h_out[j].ok;
+    }
+    return 0;
+}
+
+template <class T>
+static int gradient(Ctx<T> &c, const double *k, int iters, const ed_cheb_params *p,
+                    const double *eta, double *grad, int *ok, ed_err *err)
+{
+    const int J = c.J, nv = c.nv, nt = c.nt;
+    const double S = sizeof(T);
+    const dim3 gv(nblk(nv, TPB), J), gs(nblk(J, TPB_S));
+    if (iters < 0)
+        iters = 0;
+    c.cur_bytes = 0;
+    double tol_noise = sizeof(T) == sizeof(float) ? 64 * (double)FLT_EPSILON : 0.0;
+    if (upload_k(c, k, err) || upload_params(c, p, iters, tol_noise, 0, 0, 0, err))
+        return -1;
+    for (int j = 0; j < J; j++)
+        c.h_eta[j] = eta ? eta[j] : 0.0;
+    CK(cudaMemcpyAsync(c.eta, c.h_eta, sizeof(double) * J, cudaMemcpyHostToDevice, c.st));
+    CK(cudaEventRecord(c.e0, c.st));
+    CK(cudaMemsetAsync(c.acc, 0, sizeof(double) * NACC * J, c.st));
+    CK(cudaMemsetAsync(c.r, 0, sizeof(T) * c.n * J, c.st));
+    VRef<T> XA = vfixed(c.xa, 1, 0), R = vfixed(c.r, 1, 0), L = vfixed(c.lam, 1, 0);
+    VRef<T> P3_0 = vfixed(c.P3, 3, 0), P2_0 = vfixed(c.P2, 2, 0);
+    // fixed copy of the accepted x (keeps the adjoint graph's arguments
+    // fixed), r = S^T (S x - y), |r|^2
+    if (launch(c, k_reset, gs, TPB_S, 0, err, c.ctl, J) ||
+        launch(c, k_copy<T>, gv, TPB, (double)J * nv * 6 * S, err, c.ctl, vfixed(c.x, 1, 0), XA,
+               nv, 0) ||
+        (c.max_mk > 0 &&
+         launch(c, k_misfit<T>, dim3(nblk(c.max_mk, TPB), J), TPB,
+                (double)c.nmk * (4 + 24 + 9 * S), err, c.ctl, (const int *)c.mk_off,
+                (const int *)c.mk_v, (const double *)c.mk_y, XA, c.r, c.acc, (int)A_MIS, nv)) ||
+        launch(c, k_dot<T>, gv, TPB, (double)J * nv * 3 * S, err, c.ctl, R, R, c.acc, (int)A_RN2,
+               nv) ||
+        launch(c, k_adj_begin, gs, TPB_S, 0, err, c.ctl, (const double *)c.acc,
+               (const double *)c.eta, J))
+        return -1;
+    // warm start eta lam, its quadratic, D^-1, the iterations
+    if (launch(c, k_warm<T>, gv, TPB, (double)J * nv * 6 * S, err, c.ctl, L, L, P3_0, nv, 2) ||
+        evaluate(c, 1, XA, P3_0, P2_0, (const T *)c.r, err) ||
+        launch(c, k_start, gs, TPB_S, 0, err, c.ctl, (const Params *)c.prm, J, 2) ||
+        jacobi_blocks(c, XA, err) || run_iterations(c, 1, iters, err))
+        return -1;
+    // lam out of the pool, residual check, gradient contraction
+    if (launch(c, k_copy<T>, gv, TPB, (double)J * nv * 6 * S, err, c.ctl, vslot(c.P3, 3, S_XC), L,
+               nv, 1) ||
+        launch(c, k_dot<T>, gv, TPB, (double)J * nv * 3 * S, err, c.ctl, vslot(c.P2, 2, S_GC),
+               vslot(c.P2, 2, S_GC), c.acc, (int)A_RES2, nv) ||
+        launch(c, k_finish, gs, TPB_S, 0, err, c.ctl, (const double *)c.acc, c.out, J, 1) ||
+        launch(c, k_dgrad<T>, dim3(nblk(nt, TPB_S)), TPB_S,
+               (double)nt * (16 + 11 * S + 8) + (double)J * nt * 24 * S, err,
+               (const SampleCtl *)c.ctl, c.mesh(), (const T *)c.xa, (const T *)c.lam, c.grad, J))
+        return -1;
+    if (finish_call(c, 0, err))
+        return -1;
+    for (int t = 0; t < nt; t++)
+        grad[t] = c.h_grad[t];
+    for (int j = 0; j < J; j++)
+        if (ok)
+            ok[j] = c.h_out[j].ok;
+    return 0;
+}
+
+template <class T> static void accept(Ctx<T> &c)
+{
+    T *t = c.xprev;
+    c.xprev = c.x;
+    c.x = c.xt;
+    c.xt = t;
+}
+
+template <class T> static int checkpoint(Ctx<T> &c, int save, ed_err *err)
+{
+    size_t b = sizeof(T) * c.n * c.J;
+    if (!save && !c.have_ck)
+        return ed_errf(err, "GPU: checkpoint restore without a saved checkpoint");
+    CK(cudaMemcpyAsync(save ? c.ck_x : c.x, save ? c.x : c.ck_x, b, cudaMemcpyDeviceToDevice, c.st));
+    CK(cudaMemcpyAsync(save ? c.ck_xprev : c.xprev, save ? c.xprev : c.ck_xprev, b,
+                       cudaMemcpyDeviceToDevice, c.st));
+    CK(cudaMemcpyAsync(save ? c.ck_lam : c.lam, save ? c.lam : c.ck_lam, b,
+                       cudaMemcpyDeviceToDevice, c.st));
+    CK(cudaStreamSynchronize(c.st));
+    if (save)
+        c.have_ck = 1;
+    return 0;
+}
+
+#define DISPATCH(g, call)                                                                          \
+    ((g)->b->use_float ? call(*static_cast<Ctx<float> *>((g)->b))                                  \
+                       : call(*static_cast<Ctx<double> *>((g)->b)))
+
+} // namespace
+
+// ---- C API -----------------------------------------------------------------------
+
+#ifdef ED_GPU_EMULATE
+/* gpu_device.cu is not compiled in the emulation */
+extern "C" int ed_gpu_available(char *name, size_t n, double *peak_gbs, char *why, size_t why_n)
+{
+    (void)why;
+    (void)why_n;
+    if (name && n)
+        snprintf(name, n, "host emulation of the CUDA kernels (not a GPU)");
+    if (peak_gbs)
+        *peak_gbs = 0;
+    return 1;
+}
+#endif
+
+extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, ed_err *err)
+{
+    *gp = nullptr;
+    char why[256];
+    if (!ed_gpu_available(NULL, 0, NULL, why, sizeof why))
+        return ed_errf(err, "GPU solver: %s", why);
+    ed_gpu *g = (ed_gpu *)calloc(1, sizeof *g);
+    if (!g)
+        return ed_errf(err, "out of memory");
+    int rc;
+    if (use_float) {
+        Ctx<float> *c = new Ctx<float>();
+        c->use_float = 1;
+        g->b = c;
+        rc = create(*c, sys, err);
+    } else {
+        Ctx<double> *c = new Ctx<double>();
+        g->b = c;
+        rc = create(*c, sys, err);
+    }
+    if (!rc) {
+        const char *sc = getenv("EDBENCH_GPU_SCATTER"), *gr = getenv("EDBENCH_GPU_GRAPHS");
+        int gather = sc && !strcmp(sc, "gather");
+        int graphs = gr ? atoi(gr) != 0 : 1;
+        rc = ed_gpu_configure(g, gather, graphs, err);
+    }
+    if (rc) {
+        ed_gpu_destroy(g);
+        return -1;
+    }
+    *gp = g;
+    return 0;
+}
+
+extern "C" void ed_gpu_destroy(ed_gpu *g)
+{
+    if (!g)
+        return;
+    if (g->b && g->b->st)
+        cudaStreamSynchronize(g->b->st);
+    delete g->b;
+    free(g);
+}
+
+extern "C" int ed_gpu_configure(ed_gpu *g, int gather, int graphs, ed_err *err)
+{
+    if (g->b->use_float)
+        return set_variant(*static_cast<Ctx<float> *>(g->b), gather, graphs, err);
+    return set_variant(*static_cast<Ctx<double> *>(g->b), gather, graphs, err);
+}
+
+extern "C" int ed_gpu_upload_states(ed_gpu *g, double *const *x, double *const *xprev,
+                                    double *const *lam, ed_err *err)
+{
+    auto f = [&](auto &c) {
+        if (x && states_io(c, x, c.x, 1, err))
+            return -1;
+        if (xprev && states_io(c, xprev, c.xprev, 1, err))
+            return -1;
+        if (lam && states_io(c, lam, c.lam, 1, err))
+            return -1;
+        return 0;
+    };
+    return DISPATCH(g, f);
+}
+
+extern "C" int ed_gpu_download_x(ed_gpu *g, double **x, ed_err *err)
+{
+    auto f = [&](auto &c) { return states_io(c, x, c.x, 0, err); };
+    return DISPATCH(g, f);
+}
+
+extern "C" int ed_gpu_download_lam(ed_gpu *g, double **lam, ed_err *err)
+{
+    auto f = [&](auto &c) { return states_io(c, lam, c.lam, 0, err); };
+    return DISPATCH(g, f);
+}
+
+extern "C" int ed_gpu_forward_trial(ed_gpu *g, const double *k, int iters,
+                                    const ed_cheb_params *p, int eta_opt, double eta_fixed,
+                                    double eta0, double *misfit, double *eta_used, int *ok,
+                                    ed_err *err)
+{
+    auto f = [&](auto &c) {
+        return forward_trial(c, k, iters, p, eta_opt, eta_fixed, eta0, misfit, eta_used, ok, err);
+    };
+    return DISPATCH(g, f);
+}
+
+extern "C" void ed_gpu_accept(ed_gpu *g)
+{
+    auto f = [&](auto &c) {
+        accept(c);
+        return 0;
+    };
+    (void)DISPATCH(g, f);
+}
+
+extern "C" int ed_gpu_gradient(ed_gpu *g, const double *k, int iters, const ed_cheb_params *p,
+                               const double *eta, double *grad, int *ok, ed_err *err)
+{
+    auto f = [&](auto &c) { return gradient(c, k, iters, p, eta, grad, ok, err); };
+    return DISPATCH(g, f);
+}
+
+extern "C" int ed_gpu_checkpoint_save(ed_gpu *g, ed_err *err)
+{
+    auto f = [&](auto &c) { return checkpoint(c, 1, err); };
+    return DISPATCH(g, f);
+}
+
+extern "C" int ed_gpu_checkpoint_restore(ed_gpu *g, ed_err *err)
+{
+    auto f = [&](auto &c) { return checkpoint(c, 0, err); };
+    return DISPATCH(g, f);
+}
+
+extern "C" void ed_gpu_get_stats(const ed_gpu *g, ed_gpu_stats *s, int reset)
+{
+    Base *b = g->b;
+    *s = b->stats;
+    s->launches = b->launches;
+    if (reset) {
+        memset(&b->stats, 0, sizeof b->stats);
+        b->launches = 0;
+    }
+}
+
+extern "C" void ed_gpu_get_resets(const ed_gpu *g, int *forward_resets, int *adjoint_resets)
+{
+    const Base *b = g->b;
+    for (int j = 0; j < b->J; j++) {
+        if (forward_resets)
+            forward_resets[j] = b->res_fwd[j];
+        if (adjoint_resets)
+            adjoint_resets[j] = b->res_adj[j];
+    }
+}
