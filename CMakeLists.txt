@@ -172,3 +172,26 @@ foreach(src ${EDCLI_TESTS})
   set_tests_properties(${name} PROPERTIES LABELS cli SKIP_RETURN_CODE 77
     ENVIRONMENT "OMP_NUM_THREADS=2;OPENBLAS_NUM_THREADS=1;OMP_WAIT_POLICY=PASSIVE")
 endforeach()
+
+# ---- the CUDA source run on the host (no GPU needed) ----------------------
+# gpu_emulate.h stands in for the CUDA runtime, so CI checks the GPU code
+# path (kernels as loops) against the CPU solvers on every machine.
+option(EDBENCH_GPU_EMULATION "Build the host emulation of the CUDA solvers (tests)" ON)
+if(EDBENCH_GPU_EMULATION AND NOT EDBENCH_SANITIZE)
+  enable_language(CXX)
+  file(WRITE ${CMAKE_BINARY_DIR}/gpu_emulate.cpp "#include \"${CMAKE_SOURCE_DIR}/solvers/cuda/gpu_solver.cu\"\n")
+  set_source_files_properties(${CMAKE_BINARY_DIR}/gpu_emulate.cpp PROPERTIES COMPILE_OPTIONS "-w")
+  add_executable(test_gpu_emu ${CMAKE_SOURCE_DIR}/tests/test_gpu.c ${CMAKE_BINARY_DIR}/gpu_emulate.cpp)
+  add_executable(edbench_emu ${CMAKE_SOURCE_DIR}/harness/main.c ${CMAKE_BINARY_DIR}/gpu_emulate.cpp)
+  foreach(t test_gpu_emu edbench_emu)
+    target_compile_definitions(${t} PRIVATE ED_GPU_EMULATE)
+    target_compile_features(${t} PRIVATE cxx_std_17)
+    target_link_libraries(${t} PRIVATE edcore)
+  endforeach()
+  add_test(NAME test_gpu_emu COMMAND test_gpu_emu)
+  set_tests_properties(test_gpu_emu PROPERTIES LABELS emu
+    ENVIRONMENT "OMP_NUM_THREADS=2;OMP_WAIT_POLICY=PASSIVE;OPENBLAS_NUM_THREADS=1")
+  add_test(NAME emu_fit_gpu COMMAND bash ${CMAKE_SOURCE_DIR}/tests/emu_fit_gpu.sh $<TARGET_FILE:edbench> $<TARGET_FILE:edbench_emu>)
+  set_tests_properties(emu_fit_gpu PROPERTIES LABELS emu
+    ENVIRONMENT "OMP_NUM_THREADS=2;OMP_WAIT_POLICY=PASSIVE;OPENBLAS_NUM_THREADS=1")
+endif()

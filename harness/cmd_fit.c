@@ -7,6 +7,7 @@
 #include "cli.h"
 #include "comm.h"
 #include "fit.h"
+#include "gpu.h"
 #include "log.h"
 #include "methods.h"
 #include "run_files.h"
@@ -61,6 +62,7 @@ int cmd_fit(int argc, char **argv)
     const char *dir = NULL, *out = NULL, *mname = NULL, *fwd = NULL, *adj = NULL, *upd = NULL;
     const char *eta = NULL, *dual = NULL, *gamma = NULL, *kfile = NULL;
     int lbfgs = 0, force = 0;
+    const char *device = NULL, *precision = NULL;
     int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1;
     double dual_ratio = -1, time_limit = -1, target = -1, step0 = -1, ntol = -1, ctol = -1;
     double rho = -1, tau3_start = -1;
@@ -98,6 +100,8 @@ int cmd_fit(int argc, char **argv)
                 ed_die("fit: %s", e.msg);
             continue;
         }
+        if (ed_arg_str(&a, "--device", &device) || ed_arg_str(&a, "--precision", &precision))
+            continue;
         if (ed_arg_flag(&a, "--lbfgs")) {
             lbfgs = 1;
             continue;
@@ -184,6 +188,20 @@ int cmd_fit(int argc, char **argv)
         o.time_limit = time_limit;
     if (time_limit > 0 && iters < 0)
         o.iters = 100000000; /* the time limit is the budget */
+    if (device && strcmp(device, "gpu") == 0)
+        o.device_gpu = 1;
+    else if (device && strcmp(device, "cpu") != 0)
+        ed_die("fit: --device expects cpu or gpu, got '%s'", device);
+    if (precision && strcmp(precision, "float") == 0)
+        o.gpu_float = 1;
+    else if (precision && strcmp(precision, "double") != 0)
+        ed_die("fit: --precision expects double or float, got '%s'", precision);
+    if (o.device_gpu) {
+        char gname[128], why[256];
+        double peak;
+        if (!ed_gpu_available(gname, sizeof gname, &peak, why, sizeof why))
+            ed_die("fit: --device gpu: %s", why);
+    }
     if (o.iters == 0 && !(o.time_limit > 0))
         ed_die("fit: the budget is zero (--iters must be > 0, or give --time-limit S > 0)");
     if (target > 0)

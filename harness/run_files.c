@@ -213,6 +213,8 @@ int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method
     json_object_set_new(op, "tau3_start", json_real(o->tau3_start));
     json_object_set_new(op, "tau3_every", json_integer(o->tau3_every));
     json_object_set_new(op, "lbfgs_m", json_integer(o->lbfgs_m));
+    json_object_set_new(op, "device", json_string(o->device_gpu ? "gpu" : "cpu"));
+    json_object_set_new(op, "precision", json_string(o->gpu_float ? "float" : "double"));
     json_object_set_new(root, "options", op);
     char *bi = ed_build_info_json();
     json_object_set_new(root, "build", json_loads(bi, 0, NULL));

@@ -96,10 +96,31 @@ int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const 
         memcpy(fs->x[j], sys->mesh->X, sizeof(double) * (size_t)n);
         memcpy(fs->xprev[j], sys->mesh->X, sizeof(double) * (size_t)n);
     }
+    if (o->device_gpu) {
+        if (o->forward != ED_FWD_CHEBYSHEV || o->exact || o->update != ED_UPD_GD) {
+            ed_errf(err, "--device gpu runs the inexact Chebyshev forward (type2-inexact, "
+                         "type3-inexact) with gradient descent");
+            goto fail;
+        }
+        if (ed_gpu_create(&fs->gpu, sys, o->gpu_float, err))
+            goto fail;
+    }
     return 0;
 fail:
     fs_free(fs);
     return -1;
+}
+
+/* Brings the device's accepted states to fs->x (for the host's exact and
+ * direct solves). */
+static int fs_sync_x(ed_fit_state *fs, ed_err *err)
+{
+    if (!fs->gpu || !fs->host_x_stale)
+        return 0;
+    if (ed_gpu_download_x(fs->gpu, fs->x, err))
+        return -1;
+    fs->host_x_stale = 0;
+    return 0;
 }
 
 void fs_free(ed_fit_state *fs)
@@ -123,6 +144,8 @@ void fs_free(ed_fit_state *fs)
             ed_cheb_work_free(&fs->cw[j]);
     free(fs->cw);
     ed_eval_exact_free(&fs->ex);
+    if (fs->gpu)
+        ed_gpu_destroy(fs->gpu);
     memset(fs, 0, sizeof *fs);
 }
 
@@ -146,6 +169,8 @@ int fs_initial_state(ed_fit_state *fs, const double *k, ed_err *err)
     if (fs->sys->distributed)
         bad = ed_comm_agree(bad, err);
     if (bad)
+        return -1;
+    if (fs->gpu && ed_gpu_upload_states(fs->gpu, fs->x, fs->xprev, fs->lam, err))
         return -1;
     /* the forward factor sits at x for Newton forwards */
     fs->factor_fresh = 1;
@@ -191,8 +216,31 @@ static int forward_one(ed_fit_state *fs, int j, const double *k, double *x, ed_e
     return rc < 0 ? -1 : 0;
 }
 
+static int fs_forward_trial_gpu(ed_fit_state *fs, const double *k, double *C, ed_err *err)
+{
+    double t0 = ed_now();
+    if (ed_gpu_forward_trial(fs->gpu, k, fs->A, &fs->cp, fs->o->eta_opt, fs->o->eta, fs->o->eta0,
+                             fs->misfit_t, fs->eta_t, fs->trial_ok, err))
+        return -1;
+    fs->fwd_s += ed_now() - t0;
+    double c[2] = {0, 0};
+    for (int j = 0; j < fs->J; j++) {
+        if (!fs->trial_ok[j] || !isfinite(fs->misfit_t[j]))
+            c[1] += 1;
+        c[0] += fs->misfit_t[j];
+    }
+    if (fs->sys->distributed)
+        ed_comm_sum(c, 2);
+    *C = c[1] > 0 ? NAN
+                  : c[0] + ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin,
+                                          fs->sys->ds->kmax, k, NULL);
+    return 0;
+}
+
 int fs_forward_trial(ed_fit_state *fs, const double *k, double *C, ed_err *err)
 {
+    if (fs->gpu)
+        return fs_forward_trial_gpu(fs, k, C, err);
     int J = fs->J, n = fs->n, bad = 0;
     double t0 = ed_now();
     ed_err *errs = calloc((size_t)J, sizeof(ed_err));
@@ -247,6 +295,16 @@ int fs_forward_trial(ed_fit_state *fs, const double *k, double *C, ed_err *err)
 
 void fs_accept(ed_fit_state *fs)
 {
+    if (fs->gpu) {
+        ed_gpu_accept(fs->gpu);
+        fs->host_x_stale = 1;
+        for (int j = 0; j < fs->J; j++) {
+            fs->misfit[j] = fs->misfit_t[j];
+            fs->eta[j] = fs->eta_t[j];
+        }
+        fs->factor_fresh = 0;
+        return;
+    }
     for (int j = 0; j < fs->J; j++) {
         double *t = fs->xprev[j];
         fs->xprev[j] = fs->x[j];
@@ -281,8 +339,41 @@ double fs_residual_norm(const ed_fit_state *fs)
     return sqrt(2 * fs_misfit_total(fs));
 }
 
+static int fs_gradient_gpu(ed_fit_state *fs, const double *k, double *g, ed_err *err)
+{
+    double t0 = ed_now();
+    double *eta = malloc(sizeof(double) * (size_t)(fs->J > 0 ? fs->J : 1));
+    if (!eta)
+        return ed_errf(err, "out of memory");
+    for (int j = 0; j < fs->J; j++)
+        eta[j] = fs->o->eta_opt ? fs->eta[j] : fs->o->eta;
+    int rc = ed_gpu_gradient(fs->gpu, k, fs->B, &fs->cp, eta, g, fs->trial_ok, err);
+    free(eta);
+    fs->adj_s += ed_now() - t0;
+    if (rc)
+        return -1;
+    double bad = 0;
+    for (int j = 0; j < fs->J; j++)
+        bad += !fs->trial_ok[j];
+    if (fs->sys->distributed) {
+        ed_comm_sum(g, fs->nt);
+        ed_comm_sum(&bad, 1);
+    }
+    ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k, g);
+    if (bad > 0)
+        return 1;
+    for (int t = 0; t < fs->nt; t++)
+        if (!isfinite(g[t]))
+            return 1;
+    return 0;
+}
+
 int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
 {
+    if (fs->gpu && fs->o->adjoint == ED_ADJ_CHEBYSHEV)
+        return fs_gradient_gpu(fs, k, g, err);
+    if (fs_sync_x(fs, err))
+        return -1;
     int J = fs->J, nt = fs->nt, bad = 0, hard = 0;
     const ed_fit_opts *o = fs->o;
     double t0 = ed_now();
@@ -376,6 +467,8 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
 
 int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *misfit, ed_err *err)
 {
+    if (fs_sync_x(fs, err))
+        return -1;
     for (int j = 0; j < fs->J; j++)
         memcpy(fs->ex.x[j], fs->x[j], sizeof(double) * (size_t)fs->n);
     fs->ex.nopt.tol = fs->o->newton_tol;
@@ -425,6 +518,15 @@ int fs_checkpoint_alloc(ed_fit_checkpoint *c, const ed_fit_state *fs, ed_err *er
 void fs_checkpoint_save(ed_fit_checkpoint *c, const ed_fit_state *fs)
 {
     size_t b = sizeof(double) * (size_t)fs->n;
+    if (fs->gpu) {
+        /* the states stay on the device; one checkpoint slot there */
+        ed_err e;
+        if (ed_gpu_checkpoint_save(fs->gpu, &e))
+            ed_log(0, "gpu: checkpoint failed: %s", e.msg);
+        for (int j = 0; j < fs->J; j++)
+            c->misfit[j] = fs->misfit[j];
+        return;
+    }
     for (int j = 0; j < fs->J; j++) {
         memcpy(c->x[j], fs->x[j], b);
         memcpy(c->xprev[j], fs->xprev[j], b);
@@ -436,6 +538,16 @@ void fs_checkpoint_save(ed_fit_checkpoint *c, const ed_fit_state *fs)
 void fs_checkpoint_restore(const ed_fit_checkpoint *c, ed_fit_state *fs)
 {
     size_t b = sizeof(double) * (size_t)fs->n;
+    if (fs->gpu) {
+        ed_err e;
+        if (ed_gpu_checkpoint_restore(fs->gpu, &e))
+            ed_log(0, "gpu: checkpoint restore failed: %s", e.msg);
+        for (int j = 0; j < fs->J; j++)
+            fs->misfit[j] = c->misfit[j];
+        fs->host_x_stale = 1;
+        fs->factor_fresh = 0;
+        return;
+    }
     for (int j = 0; j < fs->J; j++) {
         memcpy(fs->x[j], c->x[j], b);
         memcpy(fs->xprev[j], c->xprev[j], b);

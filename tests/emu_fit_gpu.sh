@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# fit --device gpu against the CPU, with the CUDA source run on the host
+# (edbench_emu): type2-inexact and type3-inexact agree with the CPU run in
+# the objective to 1e-6 relative over the first 10 iterations (double), and
+# the final k_rel_err agrees within 1% (double and float).
+# On a machine with a GPU the same script can be pointed at the CUDA build.
+set -u
+CPU="$1"
+GPU="$2"
+pass=0
+fail=0
+ok() { if "$@"; then pass=$((pass + 1)); else fail=$((fail + 1)); echo "FAILED: $*" >&2; fi; }
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+"$CPU" generate cube --res 4 -o "$T/c" -q || exit 1
+cmp_runs() { # cmp_runs CPU_RUN GPU_RUN OBJ_TOL KERR_TOL
+    python3 - "$@" <<'PY'
+import csv, sys
+a = list(csv.DictReader(open(sys.argv[1] + "/iterations.csv")))
+b = list(csv.DictReader(open(sys.argv[2] + "/iterations.csv")))
+otol, ktol = float(sys.argv[3]), float(sys.argv[4])
+worst = 0
+for ra, rb in list(zip(a, b))[:11]:
+    x, y = float(ra["obj_inexact"]), float(rb["obj_inexact"])
+    worst = max(worst, abs(x - y) / max(abs(x), abs(y)))
+ka, kb = float(a[-1]["k_rel_err"]), float(b[-1]["k_rel_err"])
+kd = abs(ka - kb) / ka
+print("objective over 10 iterations: worst relative difference %.2e; final k_rel_err %.6f vs %.6f (%.2e)" % (worst, ka, kb, kd))
+sys.exit(0 if worst <= otol and kd <= ktol and len(a) == len(b) else 1)
+PY
+}
+for m in type2-inexact type3-inexact; do
+    "$CPU" fit "$T/c" --method $m --iters 20 --P 5 -o "$T/$m-cpu" -q
+    ok test $? -eq 0
+    "$GPU" fit "$T/c" --method $m --iters 20 --P 5 --device gpu -o "$T/$m-gpu" -q
+    ok test $? -eq 0
+    ok cmp_runs "$T/$m-cpu" "$T/$m-gpu" 1e-6 0.01
+    "$GPU" fit "$T/c" --method $m --iters 20 --P 5 --device gpu --precision float -o "$T/$m-gpuf" -q
+    ok test $? -eq 0
+    ok cmp_runs "$T/$m-cpu" "$T/$m-gpuf" 1e-2 0.01
+done
+# what --device gpu refuses
+"$GPU" fit "$T/c" --method type1-exact --device gpu -o "$T/no" 2>"$T/err"
+ok test $? -ne 0
+echo "$pass passed, $fail failed"
+[ $fail -eq 0 ]
