@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# GPU benchmark (make bench-gpu, or on the GPU machine through the bundle):
+# type2-inexact at A = B = 256 with --device gpu on the teddy (full, 20
+# samples), the cube (162K tets, 3 samples) and the skull (130K tets;
+# BENCH_SKULL_SAMPLES, default 168), reporting seconds per outer iteration
+# and its forward / adjoint parts from iterations.csv.
+#   bash scripts/bench_gpu.sh EDBENCH [OUTDIR]
+# EDBENCH may be "scripts/device_run.sh edbench" on the GPU machine.
+set -euo pipefail
+ED=($1)
+OUT=${2:-results/bench-gpu}
+ITERS=${BENCH_GPU_ITERS:-40}
+mkdir -p "$OUT"
+run() { # run NAME GENERATE-ARGS...
+    local name=$1
+    shift
+    local t0=$(date +%s.%N)
+    [ -f "$OUT/$name-data/problem.json" ] || "${ED[@]}" generate "$@" -o "$OUT/$name-data" --force -q
+    local t1=$(date +%s.%N)
+    echo "bench-gpu: $name generated in $(python3 -c "print('%.1f' % ($t1 - $t0))") s"
+    for prec in double float; do
+        "${ED[@]}" fit "$OUT/$name-data" --method type2-inexact --device gpu --precision $prec \
+            --A 256 --B 256 --iters "$ITERS" -o "$OUT/$name-$prec" --force -q || echo "bench-gpu: $name $prec failed"
+    done
+}
+run teddy teddy
+run cube cube
+run skull skull --samples "${BENCH_SKULL_SAMPLES:-168}"
+python3 - "$OUT" <<'PY' | tee "$OUT/table.md"
+import csv, json, os, sys
+out = sys.argv[1]
+print("| problem | precision | tets | samples | iterations | s/iter (median) | forward s/iter | adjoint s/iter | final obj_exact | k_rel_err |")
+print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+for name in ("teddy", "cube", "skull"):
+    for prec in ("double", "float"):
+        run = os.path.join(out, "%s-%s" % (name, prec))
+        if not os.path.exists(run + "/summary.json"):
+            print("| %s | %s | | | | failed | | | | |" % (name, prec))
+            continue
+        rows = list(csv.DictReader(open(run + "/iterations.csv")))
+        info = json.load(open(run + "/summary.json"))
+        meta = json.load(open(run + "/meta.json"))
+        dt = sorted(float(b["time_s"]) - float(a["time_s"]) for a, b in zip(rows[1:], rows[2:])
+                    if not b["event"])
+        fw = sorted(float(r["forward_s"]) for r in rows[2:] if not r["event"])
+        ad = sorted(float(r["adjoint_s"]) for r in rows[2:] if not r["event"])
+        med = lambda v: v[len(v) // 2] if v else float("nan")
+        ds = json.load(open(os.path.join(out, name + "-data/problem.json")))
+        nt = sum(1 for l in open(os.path.join(out, name + "-data/mesh.ele")) if l.strip() and not l.startswith("#")) - 1
+        print("| %s | %s | %d | %d | %d | %.4f | %.4f | %.4f | %.4e | %.4f |" % (name, prec, nt, ds["samples"],
+              info["iterations"], med(dt), med(fw), med(ad), info["obj_exact_final"] or float("nan"),
+              info["k_rel_err_final"] or float("nan")))
+PY
