@@ -764,6 +764,18 @@ extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, e
     char why[256];
     if (!ed_gpu_available(NULL, 0, NULL, why, sizeof why))
         return ed_errf(err, "GPU solver: %s", why);
+#ifndef ED_GPU_EMULATE
+    /* under mpirun, each rank takes the GPU of its local rank */
+    const char *lr = getenv("OMPI_COMM_WORLD_LOCAL_RANK");
+    if (!lr)
+        lr = getenv("MPI_LOCALRANKID");
+    if (!lr)
+        lr = getenv("SLURM_LOCALID");
+    int ndev = 0;
+    if (lr && cudaGetDeviceCount(&ndev) == cudaSuccess && ndev > 0 &&
+        cudaSetDevice(atoi(lr) % ndev) != cudaSuccess)
+        return ed_errf(err, "GPU solver: cannot select device %d of %d", atoi(lr) % ndev, ndev);
+#endif
     ed_gpu *g = (ed_gpu *)calloc(1, sizeof *g);
     if (!g)
         return ed_errf(err, "out of memory");

@@ -156,8 +156,9 @@ int fit_gd(ed_fit_run *R)
             fs->B = fs->B * 2 > o->B_max ? o->B_max : fs->B * 2;
             it_ck = it;
             if (strstr(event, "watchdog") == NULL) {
-                char why[32];
-                snprintf(why, sizeof why, "%s", event);
+                const char *why = strcmp(event, "nan-adjoint") == 0 ? "nan-adjoint"
+                                  : strcmp(event, "nan") == 0       ? "nan"
+                                                                    : "no-decrease";
                 snprintf(event, sizeof event, "long-range-backtrack(%s)", why);
             }
             ed_log(1, "  watchdog: long-range backtrack at iteration %d; A=%d B=%d step=%.3g", it,
