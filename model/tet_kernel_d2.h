@@ -167,11 +167,7 @@ ED_HD void ED_FN(ed_k_hessian_lam)(const ED_REAL *c, const ED_REAL *Bm, ED_REAL 
     ED_FN(ed_k_deformation)(xs, Bm, F);
     ED_FN(ed_k_ddeformation)(lam, Bm, L);
     ED_FN(ed_k_stress_jacobian_dir)(c, F, L, T);
-    for (int j = 0; j < 3; j++) {
-        beta[j] = -(Bm[j] + Bm[3 + j] + Bm[6 + j]);
-        for (int a = 1; a < 4; a++)
-            beta[3 * a + j] = Bm[3 * (a - 1) + j];
-    }
+    ED_FN(ed_k_gradient_operator)(Bm, beta);
     for (int a = 0; a < 4; a++)
         for (int i = 0; i < 3; i++)
             for (int b = 0; b < 4; b++)

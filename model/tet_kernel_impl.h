@@ -268,6 +268,17 @@ ED_HD void ED_FN(ed_k_project_psd9)(ED_REAL *A)
         }
 }
 
+/* The rows beta_a (a = 0..3) of the 4x3 gradient operator: beta_a = Bm row
+ * a-1 for a >= 1, beta_0 = -(sum of the rows); dF_ij = sum_a dx_a,i beta_a,j. */
+ED_HD void ED_FN(ed_k_gradient_operator)(const ED_REAL *Bm, ED_REAL *beta)
+{
+    for (int j = 0; j < 3; j++) {
+        beta[j] = -(Bm[j] + Bm[3 + j] + Bm[6 + j]);
+        for (int a = 1; a < 4; a++)
+            beta[3 * a + j] = Bm[3 * (a - 1) + j];
+    }
+}
+
 /* Element Hessian H[144] (row-major, index 3a+i by 3b+k) of vol*Psi.
  * project != 0 clamps it to positive semi-definite. Requires J > 0. */
 ED_HD void ED_FN(ed_k_hessian)(const ED_REAL *c, const ED_REAL *Bm, ED_REAL vol, const ED_REAL *xs,
@@ -278,11 +289,7 @@ ED_HD void ED_FN(ed_k_hessian)(const ED_REAL *c, const ED_REAL *Bm, ED_REAL vol,
     ED_FN(ed_k_stress_jacobian)(c, F, A);
     if (project)
         ED_FN(ed_k_project_psd9)(A);
-    for (int j = 0; j < 3; j++) {
-        beta[j] = -(Bm[j] + Bm[3 + j] + Bm[6 + j]);
-        for (int a = 1; a < 4; a++)
-            beta[3 * a + j] = Bm[3 * (a - 1) + j];
-    }
+    ED_FN(ed_k_gradient_operator)(Bm, beta);
     /* H[(a,i),(b,k)] = vol * sum_jl beta_a,j A[(i,j),(k,l)] beta_b,l */
     for (int a = 0; a < 4; a++)
         for (int i = 0; i < 3; i++)
@@ -308,11 +315,7 @@ ED_HD void ED_FN(ed_k_hessian_diag_blocks)(const ED_REAL *c, const ED_REAL *Bm, 
     ED_FN(ed_k_stress_jacobian)(c, F, A);
     if (project)
         ED_FN(ed_k_project_psd9)(A);
-    for (int j = 0; j < 3; j++) {
-        beta[j] = -(Bm[j] + Bm[3 + j] + Bm[6 + j]);
-        for (int a = 1; a < 4; a++)
-            beta[3 * a + j] = Bm[3 * (a - 1) + j];
-    }
+    ED_FN(ed_k_gradient_operator)(Bm, beta);
     for (int a = 0; a < 4; a++)
         for (int i = 0; i < 3; i++)
             for (int k = 0; k < 3; k++) {
