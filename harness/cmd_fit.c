@@ -270,7 +270,10 @@ int cmd_fit(int argc, char **argv)
         goto out;
     char *sqp_meta = o.update == ED_UPD_SQP ? ed_sqp_meta_json(&o.sqp, &sys, o.iters) : NULL;
     int mrc = rank == 0 && ed_run_write_meta(out, argc + 1, argv - 1, mname, &o, &ds,
-                                             sqp_meta ? sqp_meta : split[0] ? split : NULL, &err);
+                                             sqp_meta   ? sqp_meta
+                                             : split[0] ? split
+                                                        : NULL,
+                                             &err);
     free(sqp_meta);
     if (mrc)
         goto out;

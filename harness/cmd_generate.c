@@ -1,10 +1,10 @@
 /* edbench generate NAME -o DIR: a synthetic dataset whose markers come from
  * an exact forward solve at the ground truth (plus optional noise). */
 #include <math.h>
+#include <omp.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <omp.h>
 #include <unistd.h>
 
 #include "atomic_file.h"

@@ -325,8 +325,9 @@ static int check_orientation(const ed_mesh *m, const char *node_path, const char
         for (int v = 0; v < m->nv; v++)
             if (!used[v]) {
                 free(used);
-                return ed_errf(err, "%s:%d: vertex %d is not used by any tet (the system would be "
-                                    "singular)",
+                return ed_errf(err,
+                               "%s:%d: vertex %d is not used by any tet (the system would be "
+                               "singular)",
                                node_path, ele_line_of(node_path, v + m->index_base),
                                v + m->index_base);
             }

@@ -71,7 +71,10 @@
  * to ignore leaks allocated inside libgmsh. */
 #if defined(__SANITIZE_ADDRESS__)
 const char *__lsan_default_suppressions(void);
-const char *__lsan_default_suppressions(void) { return "leak:libgmsh.so\n"; }
+const char *__lsan_default_suppressions(void)
+{
+    return "leak:libgmsh.so\n";
+}
 #endif
 
 static double surface_volume(const ed_surface *s)
@@ -528,10 +531,11 @@ int ed_problem_teddy(const ed_gen_opts *o, ed_dataset *ds, double **k_true, char
                   "\"springs\": %d, \"spring_stiffness\": %.6g, \"gravity\": [0, %g, 0], "
                   "\"density\": %.6g, \"density_units\": \"t/m^3\", \"contact_force\": %.17g, "
                   "\"markers\": %d, \"seed\": %lu, \"contacts\": [",
-                  ed_gen_archive(), GMSH_API_VERSION, target, m->nt, m->nv, m->nsurf, nflip, le, mind, maxre, lo[0], lo[1], lo[2],
-                  hi[0], hi[1], hi[2], TEDDY_MU_SOFT, TEDDY_MU_CANDY, TEDDY_LAMBDA_PER_MU, ctr[0],
-                  ctr[1], ctr[2], ax[0], ax[1], ax[2], ncandy, candy_vol, shrinks, candy_min_dist,
-                  TEDDY_CANDY_CLEARANCE, nsv, kspring, -TEDDY_G, ds->density, fmag, nmv, o->seed);
+                  ed_gen_archive(), GMSH_API_VERSION, target, m->nt, m->nv, m->nsurf, nflip, le,
+                  mind, maxre, lo[0], lo[1], lo[2], hi[0], hi[1], hi[2], TEDDY_MU_SOFT,
+                  TEDDY_MU_CANDY, TEDDY_LAMBDA_PER_MU, ctr[0], ctr[1], ctr[2], ax[0], ax[1], ax[2],
+                  ncandy, candy_vol, shrinks, candy_min_dist, TEDDY_CANDY_CLEARANCE, nsv, kspring,
+                  -TEDDY_G, ds->density, fmag, nmv, o->seed);
     for (int j = 0; j < nsamples; j++) {
         const double *p = m->X + 3 * (size_t)contact[j];
         ed_gen_printf(&ib,

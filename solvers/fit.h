@@ -42,8 +42,8 @@ typedef struct {
     int tau3_every;    /* ... and divide by 10 every tau3_every iterations */
     int lbfgs_m;
     unsigned long seed;
-    int device_gpu;        /* Chebyshev inner solves on the GPU (solvers/cuda/gpu.h) */
-    int gpu_float;         /* GPU states and kernels in float */
+    int device_gpu;  /* Chebyshev inner solves on the GPU (solvers/cuda/gpu.h) */
+    int gpu_float;   /* GPU states and kernels in float */
     ed_sqp_opts sqp; /* update = sqp: Ipopt options (sqp_opts.h) */
 } ed_fit_opts;
 

@@ -28,8 +28,8 @@ typedef struct {
     int factor_fresh;    /* ex.fac holds the Hessian at the accepted x */
     double fwd_s, adj_s; /* time spent since the last reset */
     double *gk;          /* nthreads * nt gradient scratch */
-    ed_gpu *gpu;      /* --device gpu: states live on the device */
-    int host_x_stale; /* the device's accepted x is newer than fs->x */
+    ed_gpu *gpu;         /* --device gpu: states live on the device */
+    int host_x_stale;    /* the device's accepted x is newer than fs->x */
 } ed_fit_state;
 
 int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const double *k0,

@@ -24,8 +24,8 @@ static int check_pass_, check_fail_;
     do {                                                                                           \
         double ca_ = (a), cb_ = (b);                                                               \
         double cs_ = fmax(fabs(ca_), fabs(cb_));                                                   \
-        CHECK(fabs(ca_ - cb_) <= (rtol) * (cs_ > 0 ? cs_ : 1.0) && isfinite(ca_) && isfinite(cb_),   \
-              "%s: %.17g vs %.17g (rel %.3g > %.3g)", what, ca_, cb_,                               \
+        CHECK(fabs(ca_ - cb_) <= (rtol) * (cs_ > 0 ? cs_ : 1.0) && isfinite(ca_) && isfinite(cb_), \
+              "%s: %.17g vs %.17g (rel %.3g > %.3g)", what, ca_, cb_,                              \
               cs_ > 0 ? fabs(ca_ - cb_) / cs_ : fabs(ca_ - cb_), (double)(rtol));                  \
     } while (0)
 

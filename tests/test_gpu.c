@@ -1,8 +1,8 @@
 /* The GPU Type-II solvers (solvers/cuda/gpu.h) against the CPU ones, on the
  * small stretched cube (res 4, 3 samples, springs, surface markers):
  * - forward trials (eq. 14 eta, fixed eta, the restart of an inverted warm
- *   start) reproduce fs_forward_trial (same iteration, same safeguard): states, misfits and eta to 1e-10 in
- *   double, misfits to 1e-4 in float;
+ *   start) reproduce fs_forward_trial (same iteration, same safeguard): states, misfits and eta to
+ * 1e-10 in double, misfits to 1e-4 in float;
  * - gradients (adjoint with the eta warm start, then the d grad/dk
  *   contraction) reproduce fs_gradient's elastic part: 1e-9 in double, 1e-3
  *   in float;
@@ -127,9 +127,9 @@ static void cpu_free(cpu_ref *c)
 }
 
 /* fs_forward_trial for the Chebyshev forward */
-static void cpu_trial(cpu_ref *c, const double *k, int iters, const ed_cheb_params *cp,
-                      int eta_opt, double eta_fixed, double eta0, double *misfit, double *eta_used,
-                      int *ok, int *resets)
+static void cpu_trial(cpu_ref *c, const double *k, int iters, const ed_cheb_params *cp, int eta_opt,
+                      double eta_fixed, double eta0, double *misfit, double *eta_used, int *ok,
+                      int *resets)
 {
     const ed_system *sys = c->sys;
     for (int j = 0; j < c->J; j++) {
@@ -180,8 +180,8 @@ static void cpu_gradient(cpu_ref *c, const double *k, int iters, const ed_cheb_p
             c->lam[j][i] *= eta[j];
         ed_adjoint_stats ast;
         ed_err err;
-        int rc = adjoint_chebyshev(sys, j, k, c->x[j], r, c->lam[j], iters, 0, cp, &c->cw[j],
-                                   c->hv, &ast, &err);
+        int rc = adjoint_chebyshev(sys, j, k, c->x[j], r, c->lam[j], iters, 0, cp, &c->cw[j], c->hv,
+                                   &ast, &err);
         ok[j] = rc >= 0;
         resets[j] = ast.resets;
         if (rc >= 0)
@@ -352,7 +352,8 @@ static void bench(int res, const char *peak_name, double peak)
     for (int j = 0; j < ds.nsamples; j++)
         for (int q = 0; q < ds.samples[j].nmarker; q++)
             for (int i = 0; i < 3; i++)
-                ds.samples[j].marker[3 * q + i] = ds.mesh.X[3 * ds.samples[j].marker_v[q] + i] + 0.01;
+                ds.samples[j].marker[3 * q + i] =
+                    ds.mesh.X[3 * ds.samples[j].marker_v[q] + i] + 0.01;
     ed_system sys;
     if (ed_system_init(&sys, &ds, 0, &err)) {
         printf("bench: %s\n", err.msg);
@@ -366,7 +367,8 @@ static void bench(int res, const char *peak_name, double peak)
     int J = ds.nsamples, nt = ds.mesh.nt, iters = 256, outer = 4;
     double *grad = malloc(sizeof(double) * nt), mis[16], eta[16];
     int ok[16];
-    printf("bench: cube res %d, %d tets, %d vertices, %d samples, A = B = %d, on %s (peak %.0f GB/s)\n",
+    printf("bench: cube res %d, %d tets, %d vertices, %d samples, A = B = %d, on %s (peak %.0f "
+           "GB/s)\n",
            res, nt, ds.mesh.nv, J, iters, peak_name, peak);
     for (int prec = 0; prec < 2; prec++)
         for (int variant = 0; variant < 3; variant++) {
@@ -427,7 +429,8 @@ int main(void)
     for (int j = 0; j < ds.nsamples; j++)
         for (int q = 0; q < ds.samples[j].nmarker; q++)
             for (int i = 0; i < 3; i++)
-                ds.samples[j].marker[3 * q + i] = ds.mesh.X[3 * ds.samples[j].marker_v[q] + i] + 0.01;
+                ds.samples[j].marker[3 * q + i] =
+                    ds.mesh.X[3 * ds.samples[j].marker_v[q] + i] + 0.01;
     ed_system sys;
     if (ed_system_init(&sys, &ds, 0, &err)) {
         fprintf(stderr, "%s\n", err.msg);
@@ -450,7 +453,8 @@ int main(void)
     /* 50 = 3 graph blocks of 16 + 2 plain iterations */
     const int A = 50, B = 50;
     const tolerances td = {1e-10, 1e-10, 1e-10, 1e-9, 1e-9, "double"};
-    const tolerances tf = {1e-3, 1e-4, 5e-3, 1e-3, 1e-3, "float"}; /* eta: ratio of noisy float dots */
+    const tolerances tf = {1e-3, 1e-4, 5e-3,
+                           1e-3, 1e-3, "float"}; /* eta: ratio of noisy float dots */
     for (int variant = 0; variant < 3; variant++) {
         /* 0: atomics + graphs, 1: gather + graphs, 2: atomics, plain launches */
         for (int prec = 0; prec < 2; prec++) {
@@ -470,9 +474,9 @@ int main(void)
             ed_gpu_get_stats(g, &st, 0);
             printf("stats: forward %.3f ms, %.3g GB -> %.1f GB/s; adjoint %.3f ms, %.3g GB -> %.1f "
                    "GB/s; %ld launches\n",
-                   1e3 * st.forward_s, st.bytes_forward / 1e9, st.bytes_forward / st.forward_s / 1e9,
-                   1e3 * st.adjoint_s, st.bytes_adjoint / 1e9, st.bytes_adjoint / st.adjoint_s / 1e9,
-                   st.launches);
+                   1e3 * st.forward_s, st.bytes_forward / 1e9,
+                   st.bytes_forward / st.forward_s / 1e9, 1e3 * st.adjoint_s,
+                   st.bytes_adjoint / 1e9, st.bytes_adjoint / st.adjoint_s / 1e9, st.launches);
             ed_gpu_destroy(g);
         }
     }

@@ -24,7 +24,9 @@
 
 struct dim3 {
     unsigned x, y, z;
-    dim3(unsigned a = 1, unsigned b = 1, unsigned c = 1) : x(a), y(b), z(c) {}
+    dim3(unsigned a = 1, unsigned b = 1, unsigned c = 1) : x(a), y(b), z(c)
+    {
+    }
 };
 struct ed_emu_uint3 {
     unsigned x, y, z;
@@ -36,17 +38,32 @@ static dim3 blockDim, gridDim;
 struct int4 {
     int x, y, z, w;
 };
-static inline int4 make_int4(int a, int b, int c, int d) { return int4{a, b, c, d}; }
+static inline int4 make_int4(int a, int b, int c, int d)
+{
+    return int4{a, b, c, d};
+}
 template <class T> static inline T atomicAdd(T *p, T v)
 {
     T o = *p;
     *p += v;
     return o;
 }
-static inline double __dmul_rn(double a, double b) { return a * b; }
-static inline double __dadd_rn(double a, double b) { return a + b; }
-static inline double __dsub_rn(double a, double b) { return a - b; }
-static inline double __ddiv_rn(double a, double b) { return a / b; }
+static inline double __dmul_rn(double a, double b)
+{
+    return a * b;
+}
+static inline double __dadd_rn(double a, double b)
+{
+    return a + b;
+}
+static inline double __dsub_rn(double a, double b)
+{
+    return a - b;
+}
+static inline double __ddiv_rn(double a, double b)
+{
+    return a / b;
+}
 
 typedef int cudaError_t;
 enum {
@@ -66,7 +83,10 @@ static inline const char *cudaGetErrorString(cudaError_t e)
 {
     return e == cudaErrorNotSupported ? "not supported in the host emulation" : "emulated error";
 }
-static inline cudaError_t cudaGetLastError() { return cudaSuccess; }
+static inline cudaError_t cudaGetLastError()
+{
+    return cudaSuccess;
+}
 /* device memory starts as garbage (0x7f bytes), to catch reads of unset data */
 static inline cudaError_t cudaMalloc(void **p, size_t b)
 {
@@ -81,40 +101,99 @@ static inline cudaError_t cudaMallocHost(void **p, size_t b)
     *p = malloc(b ? b : 1);
     return *p ? cudaSuccess : 2;
 }
-static inline cudaError_t cudaFree(void *p) { free(p); return cudaSuccess; }
-static inline cudaError_t cudaFreeHost(void *p) { free(p); return cudaSuccess; }
-static inline cudaError_t cudaMemcpy(void *d, const void *s, size_t b, int) { memcpy(d, s, b); return cudaSuccess; }
+static inline cudaError_t cudaFree(void *p)
+{
+    free(p);
+    return cudaSuccess;
+}
+static inline cudaError_t cudaFreeHost(void *p)
+{
+    free(p);
+    return cudaSuccess;
+}
+static inline cudaError_t cudaMemcpy(void *d, const void *s, size_t b, int)
+{
+    memcpy(d, s, b);
+    return cudaSuccess;
+}
 static inline cudaError_t cudaMemcpyAsync(void *d, const void *s, size_t b, int, cudaStream_t)
 {
     memcpy(d, s, b);
     return cudaSuccess;
 }
-static inline cudaError_t cudaMemset(void *d, int v, size_t b) { memset(d, v, b); return cudaSuccess; }
+static inline cudaError_t cudaMemset(void *d, int v, size_t b)
+{
+    memset(d, v, b);
+    return cudaSuccess;
+}
 static inline cudaError_t cudaMemsetAsync(void *d, int v, size_t b, cudaStream_t)
 {
     memset(d, v, b);
     return cudaSuccess;
 }
-static inline cudaError_t cudaStreamCreateWithFlags(cudaStream_t *s, int) { *s = (void *)1; return cudaSuccess; }
-static inline cudaError_t cudaStreamDestroy(cudaStream_t) { return cudaSuccess; }
-static inline cudaError_t cudaStreamSynchronize(cudaStream_t) { return cudaSuccess; }
-static inline cudaError_t cudaDeviceSynchronize() { return cudaSuccess; }
-static inline cudaError_t cudaEventCreate(cudaEvent_t *e) { *e = (void *)1; return cudaSuccess; }
-static inline cudaError_t cudaEventDestroy(cudaEvent_t) { return cudaSuccess; }
-static inline cudaError_t cudaEventRecord(cudaEvent_t, cudaStream_t) { return cudaSuccess; }
-static inline cudaError_t cudaEventElapsedTime(float *ms, cudaEvent_t, cudaEvent_t) { *ms = 1; return cudaSuccess; }
-static inline cudaError_t cudaStreamBeginCapture(cudaStream_t, int) { return cudaErrorNotSupported; }
-static inline cudaError_t cudaStreamEndCapture(cudaStream_t, cudaGraph_t *) { return cudaErrorNotSupported; }
+static inline cudaError_t cudaStreamCreateWithFlags(cudaStream_t *s, int)
+{
+    *s = (void *)1;
+    return cudaSuccess;
+}
+static inline cudaError_t cudaStreamDestroy(cudaStream_t)
+{
+    return cudaSuccess;
+}
+static inline cudaError_t cudaStreamSynchronize(cudaStream_t)
+{
+    return cudaSuccess;
+}
+static inline cudaError_t cudaDeviceSynchronize()
+{
+    return cudaSuccess;
+}
+static inline cudaError_t cudaEventCreate(cudaEvent_t *e)
+{
+    *e = (void *)1;
+    return cudaSuccess;
+}
+static inline cudaError_t cudaEventDestroy(cudaEvent_t)
+{
+    return cudaSuccess;
+}
+static inline cudaError_t cudaEventRecord(cudaEvent_t, cudaStream_t)
+{
+    return cudaSuccess;
+}
+static inline cudaError_t cudaEventElapsedTime(float *ms, cudaEvent_t, cudaEvent_t)
+{
+    *ms = 1;
+    return cudaSuccess;
+}
+static inline cudaError_t cudaStreamBeginCapture(cudaStream_t, int)
+{
+    return cudaErrorNotSupported;
+}
+static inline cudaError_t cudaStreamEndCapture(cudaStream_t, cudaGraph_t *)
+{
+    return cudaErrorNotSupported;
+}
 static inline cudaError_t cudaGraphInstantiate(cudaGraphExec_t *, cudaGraph_t, unsigned long long)
 {
     return cudaErrorNotSupported;
 }
-static inline cudaError_t cudaGraphLaunch(cudaGraphExec_t, cudaStream_t) { return cudaErrorNotSupported; }
-static inline cudaError_t cudaGraphDestroy(cudaGraph_t) { return cudaSuccess; }
-static inline cudaError_t cudaGraphExecDestroy(cudaGraphExec_t) { return cudaSuccess; }
+static inline cudaError_t cudaGraphLaunch(cudaGraphExec_t, cudaStream_t)
+{
+    return cudaErrorNotSupported;
+}
+static inline cudaError_t cudaGraphDestroy(cudaGraph_t)
+{
+    return cudaSuccess;
+}
+static inline cudaError_t cudaGraphExecDestroy(cudaGraphExec_t)
+{
+    return cudaSuccess;
+}
 
 /* kern<<<grid, tpb>>>(args...) */
-template <class... P, class... A> static inline void ed_emu_launch(void (*k)(P...), dim3 g, int tpb, A... a)
+template <class... P, class... A>
+static inline void ed_emu_launch(void (*k)(P...), dim3 g, int tpb, A... a)
 {
     gridDim = g;
     blockDim = dim3((unsigned)tpb);

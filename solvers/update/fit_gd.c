@@ -111,7 +111,9 @@ int fit_gd(ed_fit_run *R)
         } else {
             backtrack = 1;
             snprintf(event, sizeof event, "%s",
-                     o->exact ? "line-search-failed" : saw_nan ? "nan" : "no-decrease");
+                     o->exact  ? "line-search-failed"
+                     : saw_nan ? "nan"
+                               : "no-decrease");
         }
         if (backtrack && o->exact) {
             snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
