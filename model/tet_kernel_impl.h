@@ -42,14 +42,11 @@ ED_HD void ED_FN(ed_k_inv_transpose)(const ED_REAL *F, ED_REAL J, ED_REAL *FiT)
 }
 
 /* The three basis energies phi[3]; returns 0, or -1 when J <= 0. */
-ED_HD int ED_FN(ed_k_basis_energy)(const ED_REAL *F, ED_REAL *phi)
+/* C = F^T F and its invariants I1 = tr C (= |F|^2) and
+ * I2 = (I1^2 - tr C^2) / 2. */
+ED_HD void ED_FN(ed_k_cauchy_green)(const ED_REAL *F, ED_REAL *C, ED_REAL *I1, ED_REAL *I2)
 {
-    ED_REAL J = ED_FN(ed_k_det3)(F);
-    if (!(J > 0))
-        return -1;
-    ED_REAL lnJ = log(J);
-    ED_REAL I1 = 0, trC2 = 0;
-    ED_REAL C[9];
+    ED_REAL i1 = 0, trC2 = 0;
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) {
             ED_REAL s = 0;
@@ -58,10 +55,20 @@ ED_HD int ED_FN(ed_k_basis_energy)(const ED_REAL *F, ED_REAL *phi)
             C[3 * i + j] = s;
         }
     for (int i = 0; i < 9; i++) {
-        I1 += F[i] * F[i];
+        i1 += F[i] * F[i];
         trC2 += C[i] * C[i];
     }
-    ED_REAL I2 = (ED_REAL)0.5 * (I1 * I1 - trC2);
+    *I1 = i1;
+    *I2 = (ED_REAL)0.5 * (i1 * i1 - trC2);
+}
+
+ED_HD int ED_FN(ed_k_basis_energy)(const ED_REAL *F, ED_REAL *phi)
+{
+    ED_REAL J = ED_FN(ed_k_det3)(F);
+    if (!(J > 0))
+        return -1;
+    ED_REAL lnJ = log(J), C[9], I1, I2;
+    ED_FN(ed_k_cauchy_green)(F, C, &I1, &I2);
     phi[0] = I1 - 3 - 2 * lnJ;
     phi[1] = lnJ * lnJ;
     phi[2] = I2 - 3 - 4 * lnJ;
@@ -78,15 +85,9 @@ ED_HD ED_REAL ED_FN(ed_k_pk1)(const ED_REAL *c, const ED_REAL *F, ED_REAL *P)
             P[i] = 0;
         return (ED_REAL)INFINITY;
     }
-    ED_REAL lnJ = log(J), FiT[9], C[9], FC[9], I1 = 0, trC2 = 0;
+    ED_REAL lnJ = log(J), FiT[9], C[9], FC[9], I1, I2;
     ED_FN(ed_k_inv_transpose)(F, J, FiT);
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) {
-            ED_REAL s = 0;
-            for (int r = 0; r < 3; r++)
-                s += F[3 * r + i] * F[3 * r + j];
-            C[3 * i + j] = s;
-        }
+    ED_FN(ed_k_cauchy_green)(F, C, &I1, &I2);
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) {
             ED_REAL s = 0;
@@ -94,11 +95,6 @@ ED_HD ED_REAL ED_FN(ed_k_pk1)(const ED_REAL *c, const ED_REAL *F, ED_REAL *P)
                 s += F[3 * i + r] * C[3 * r + j];
             FC[3 * i + j] = s;
         }
-    for (int i = 0; i < 9; i++) {
-        I1 += F[i] * F[i];
-        trC2 += C[i] * C[i];
-    }
-    ED_REAL I2 = (ED_REAL)0.5 * (I1 * I1 - trC2);
     /* P0 = 2F - 2F^-T; P1 = 2 lnJ F^-T; P2 = 2(I1 F - F C) - 4 F^-T */
     for (int i = 0; i < 9; i++)
         P[i] = c[0] * (2 * F[i] - 2 * FiT[i]) + c[1] * (2 * lnJ * FiT[i]) +
