@@ -29,6 +29,22 @@ int ed_arg_flag(ed_args *a, const char *name)
     return 0;
 }
 
+int ed_arg_set(ed_args *a, const char *name, int *flag)
+{
+    if (!ed_arg_flag(a, name))
+        return 0;
+    *flag = 1;
+    return 1;
+}
+
+int ed_arg_positional(ed_args *a, const char **slot)
+{
+    if (a->i >= a->argc || a->argv[a->i][0] == '-' || *slot)
+        return 0;
+    *slot = a->argv[a->i++];
+    return 1;
+}
+
 int ed_arg_str(ed_args *a, const char *name, const char **val)
 {
     if (a->i >= a->argc || strcmp(a->argv[a->i], name) != 0)

@@ -102,18 +102,12 @@ int cmd_fit(int argc, char **argv)
         }
         if (ed_arg_str(&a, "--device", &device) || ed_arg_str(&a, "--precision", &precision))
             continue;
-        if (ed_arg_flag(&a, "--lbfgs")) {
-            lbfgs = 1;
+        if (ed_arg_set(&a, "--lbfgs", &lbfgs))
             continue;
-        }
-        if (ed_arg_flag(&a, "--force")) {
-            force = 1;
+        if (ed_arg_set(&a, "--force", &force))
             continue;
-        }
-        if (argv[a.i][0] != '-' && !dir) {
-            dir = argv[a.i++];
+        if (ed_arg_positional(&a, &dir))
             continue;
-        }
         ed_arg_unknown(&a);
     }
     if (!dir)

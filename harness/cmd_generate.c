@@ -87,14 +87,10 @@ int cmd_generate(int argc, char **argv)
             ed_arg_int(&a, "--markers", &o.markers, 1, 100000000) ||
             ed_arg_str(&a, "--cache", &cache))
             continue;
-        if (ed_arg_flag(&a, "--force")) {
-            force = 1;
+        if (ed_arg_set(&a, "--force", &force))
             continue;
-        }
-        if (argv[a.i][0] != '-' && !name) {
-            name = argv[a.i++];
+        if (ed_arg_positional(&a, &name))
             continue;
-        }
         ed_arg_unknown(&a);
     }
     if (!name)

@@ -48,14 +48,10 @@ int cmd_gradcheck(int argc, char **argv)
             ed_arg_str(&a, "--k", &kfile) || ed_arg_double(&a, "--h0", &h0, 1e-12, 1) ||
             ed_arg_int(&a, "--threads", &threads, 1, 1024))
             continue;
-        if (ed_arg_flag(&a, "--json")) {
-            json = 1;
+        if (ed_arg_set(&a, "--json", &json))
             continue;
-        }
-        if (argv[a.i][0] != '-' && !dir) {
-            dir = argv[a.i++];
+        if (ed_arg_positional(&a, &dir))
             continue;
-        }
         ed_arg_unknown(&a);
     }
     if (!dir)

@@ -18,14 +18,10 @@ int cmd_info(int argc, char **argv)
         }
         if (ed_arg_common(&a))
             continue;
-        if (ed_arg_flag(&a, "--json")) {
-            json = 1;
+        if (ed_arg_set(&a, "--json", &json))
             continue;
-        }
-        if (argv[a.i][0] != '-' && !dir) {
-            dir = argv[a.i++];
+        if (ed_arg_positional(&a, &dir))
             continue;
-        }
         ed_arg_unknown(&a);
     }
     if (!dir)

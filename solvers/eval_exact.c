@@ -80,7 +80,6 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
         free(adj_t);
         return ed_errf(err, "out of memory evaluating the objective");
     }
-    double t0 = ed_now();
 #pragma omp parallel for schedule(dynamic) num_threads(ev->nthreads)                               \
     reduction(|                                                                                    \
               : failed) if (J > 1)
@@ -142,7 +141,6 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
         ev->forward_s += fwd_t[j];
         ev->adjoint_s += adj_t[j];
     }
-    (void)t0;
     int rc = 0;
     if (failed) {
         for (int j = 0; j < J; j++)

@@ -379,7 +379,6 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
     double t0 = ed_now();
     memset(fs->gk, 0, sizeof(double) * (size_t)nt * (size_t)fs->nthreads);
     ed_err *errs = calloc((size_t)J, sizeof(ed_err));
-    double *vals = NULL;
     if (!errs)
         return ed_errf(err, "out of memory");
     int refactor = o->adjoint == ED_ADJ_DIRECT && !fs->factor_fresh;
@@ -428,7 +427,6 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
         int th = omp_get_thread_num();
         ed_system_dgrad_dk_dot(sys, x, fs->lam[j], -1.0, fs->gk + (size_t)nt * th);
     }
-    free(vals);
     fs->adj_s += ed_now() - t0;
     int hrc = 0;
     if (hard) {

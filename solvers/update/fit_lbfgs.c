@@ -21,7 +21,6 @@ typedef struct {
     int it; /* global iteration count */
     int watchdog_failed;
     int budget_done;
-    int nan_seen;
     int tau3_changed;
     double floor_k;
 } lbfgs_ctx;
@@ -44,7 +43,6 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *k, lbfgsfloat
     double C;
     ed_err e;
     if (fs_forward_trial(fs, k, &C, &e) || !isfinite(C)) {
-        c->nan_seen = 1;
         R->res->nan_events++;
         for (int q = 0; q < n; q++)
             g[q] = 0;
@@ -53,7 +51,6 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *k, lbfgsfloat
     fs_accept(fs);
     int gr = fs_gradient(fs, k, g, &e);
     if (gr != 0) {
-        c->nan_seen = 1;
         R->res->nan_events++;
         for (int q = 0; q < n; q++)
             g[q] = 0;
