@@ -3,7 +3,8 @@
 # type2-inexact at A = B = 256 with --device gpu on the teddy (full, 20
 # samples), the cube (162K tets, 3 samples) and the skull (130K tets;
 # BENCH_SKULL_SAMPLES, default 168), reporting seconds per outer iteration
-# and its forward / adjoint parts from iterations.csv.
+# and its forward / adjoint parts from iterations.csv. BENCH_GPU_PROBLEMS
+# picks a subset ("teddy cube"), BENCH_GPU_ITERS the iterations (40).
 #   bash scripts/bench_gpu.sh EDBENCH [OUTDIR]
 # EDBENCH may be "scripts/device_run.sh edbench" on the GPU machine.
 set -euo pipefail
@@ -23,9 +24,14 @@ run() { # run NAME GENERATE-ARGS...
             --A 256 --B 256 --iters "$ITERS" -o "$OUT/$name-$prec" --force -q || echo "bench-gpu: $name $prec failed"
     done
 }
-run teddy teddy
-run cube cube
-run skull skull --samples "${BENCH_SKULL_SAMPLES:-168}"
+for p in ${BENCH_GPU_PROBLEMS:-teddy cube skull}; do
+    case $p in
+    teddy) run teddy teddy ;;
+    cube) run cube cube ;;
+    skull) run skull skull --samples "${BENCH_SKULL_SAMPLES:-168}" ;;
+    *) echo "bench-gpu: unknown problem '$p'" >&2 && exit 2 ;;
+    esac
+done
 python3 - "$OUT" <<'PY' | tee "$OUT/table.md"
 import csv, json, os, sys
 out = sys.argv[1]
@@ -34,6 +40,8 @@ print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
 for name in ("teddy", "cube", "skull"):
     for prec in ("double", "float"):
         run = os.path.join(out, "%s-%s" % (name, prec))
+        if not os.path.exists(os.path.join(out, name + "-data")):
+            continue
         if not os.path.exists(run + "/summary.json"):
             print("| %s | %s | | | | failed | | | | |" % (name, prec))
             continue

@@ -3,16 +3,21 @@
 # (edbench_emu): type2-inexact and type3-inexact agree with the CPU run in
 # the objective to 1e-6 relative over the first 10 iterations (double), and
 # the final k_rel_err agrees within 1% (double and float).
-# On a machine with a GPU the same script can be pointed at the CUDA build.
+# On a machine with a GPU the same script runs the CUDA build; CPU and GPU
+# may be commands ("bash scripts/device_run.sh edbench"), and
+# EMU_FIT_DATA sets the dataset (default "cube --res 4").
+#   tests/emu_fit_gpu.sh CPU-EDBENCH GPU-EDBENCH [LOGDIR]
 set -u
-CPU="$1"
-GPU="$2"
+read -r -a CPU <<<"$1"
+read -r -a GPU <<<"$2"
+LOG=${3:-}
+read -r -a DATA <<<"${EMU_FIT_DATA:-cube --res 4}"
 pass=0
 fail=0
 ok() { if "$@"; then pass=$((pass + 1)); else fail=$((fail + 1)); echo "FAILED: $*" >&2; fi; }
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
-"$CPU" generate cube --res 4 -o "$T/c" -q || exit 1
+"${CPU[@]}" generate "${DATA[@]}" -o "$T/c" -q || exit 1
 cmp_runs() { # cmp_runs CPU_RUN GPU_RUN OBJ_TOL KERR_TOL
     python3 - "$@" <<'PY'
 import csv, sys
@@ -30,17 +35,21 @@ sys.exit(0 if worst <= otol and kd <= ktol and len(a) == len(b) else 1)
 PY
 }
 for m in type2-inexact type3-inexact; do
-    "$CPU" fit "$T/c" --method $m --iters 20 --P 5 -o "$T/$m-cpu" -q
+    "${CPU[@]}" fit "$T/c" --method $m --iters 20 --P 5 -o "$T/$m-cpu" -q
     ok test $? -eq 0
-    "$GPU" fit "$T/c" --method $m --iters 20 --P 5 --device gpu -o "$T/$m-gpu" -q
+    "${GPU[@]}" fit "$T/c" --method $m --iters 20 --P 5 --device gpu -o "$T/$m-gpu" -q
     ok test $? -eq 0
     ok cmp_runs "$T/$m-cpu" "$T/$m-gpu" 1e-6 0.01
-    "$GPU" fit "$T/c" --method $m --iters 20 --P 5 --device gpu --precision float -o "$T/$m-gpuf" -q
+    "${GPU[@]}" fit "$T/c" --method $m --iters 20 --P 5 --device gpu --precision float -o "$T/$m-gpuf" -q
     ok test $? -eq 0
     ok cmp_runs "$T/$m-cpu" "$T/$m-gpuf" 1e-2 0.01
 done
 # what --device gpu refuses
-"$GPU" fit "$T/c" --method type1-exact --device gpu -o "$T/no" 2>"$T/err"
+"${GPU[@]}" fit "$T/c" --method type1-exact --device gpu -o "$T/no" 2>"$T/err"
 ok test $? -ne 0
+if [ -n "$LOG" ]; then
+    mkdir -p "$LOG"
+    for r in "$T"/type*; do cp "$r/iterations.csv" "$LOG/$(basename "$r").csv"; done
+fi
 echo "$pass passed, $fail failed"
 [ $fail -eq 0 ]
