@@ -18,6 +18,19 @@ void ed_material_finish(ed_material *m)
         m->base[1] += -m->mu / 3.0;
         m->dir[1] = 0.5;
     }
+    double f = m->mr_fraction;
+    if (f != 0) {
+        /* The small-strain shear modulus 2 (c_0 + c_2) and Lame lambda
+         * 2 c_1 + 4 c_2 (docs/models.md) do not change; the map is linear in
+         * the coefficients, so it applies to base and dir alike. */
+        double *cs[2] = {m->base, m->dir};
+        for (int i = 0; i < 2; i++) {
+            double *c = cs[i], c0 = c[0];
+            c[0] = (1 - f) * c0;
+            c[2] += f * c0;
+            c[1] -= 2 * f * c0;
+        }
+    }
 }
 
 const char *ed_model_name(int model)

@@ -24,6 +24,11 @@ typedef struct {
     double lambda;        /* Lame lambda added to every tet */
     double lambda_per_mu; /* lambda grows by this times k when param is shear */
     double mu2;           /* Mooney-Rivlin second shear modulus (fixed) */
+    /* The fraction in [0, 1) of the I1 (phi_0) coefficient moved into an I2
+     * term at the same small-strain moduli (the mooney effect,
+     * docs/effects.md): c_0 -> (1-f) c_0, c_2 -> c_2 + f c_0,
+     * c_1 -> c_1 - 2 f c_0. 0 (the default) leaves the material unchanged. */
+    double mr_fraction;
     /* Derived: coefficients base + k * dir. */
     double base[3];
     double dir[3];
