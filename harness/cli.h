@@ -37,5 +37,7 @@ int cmd_simulate(int argc, char **argv);
 int cmd_gradcheck(int argc, char **argv);
 int cmd_fit(int argc, char **argv);
 int cmd_plot(int argc, char **argv);
+int cmd_diagnose(int argc, char **argv);
+int cmd_loop(int argc, char **argv);
 
 #endif

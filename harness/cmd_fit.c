@@ -6,9 +6,13 @@
 
 #include "cli.h"
 #include "comm.h"
+#include "effect_model.h"
+#include "effects.h"
 #include "fit.h"
+#include "fit_effects.h"
 #include "gpu.h"
 #include "log.h"
+#include "marker_split.h"
 #include "methods.h"
 #include "run_files.h"
 #include "sqp_opts.h"
@@ -47,8 +51,17 @@ static void help(void)
         "  --ipopt-opt NAME=VALUE\n"
         "                      sqp-ipopt: any Ipopt option, applied after edbench's own\n"
         "                      (repeatable; e.g. mu_strategy=adaptive, print_level=5)\n"
+        "  --heldout F         hold the fraction F of the marker vertices out of the fit\n"
+        "                      (default 0; the split is seeded, docs/effects.md)\n"
+        "  --split-seed S      seed of the held-out split (default 1)\n"
+        "  --with-effect NAME[=V,...]\n"
+        "                      add an effect to the model and fit its parameters with k\n"
+        "                      (repeatable; gravity, frame, compliance, patch, mooney, sag;\n"
+        "                      V: starting parameters, default none)\n"
+        "  --effect-rounds N   rounds of k fit + parameter step (default 4)\n"
         "  --force             replace RUN if it exists\n"
-        "Writes RUN/meta.json, iterations.csv (row by row), summary.json, k.txt, k.vtk.\n");
+        "Writes RUN/meta.json, iterations.csv (row by row), summary.json, k.txt, k.vtk,\n"
+        "model.json (held-out split, effects and their fitted parameters).\n");
 }
 
 static int on_row(void *ctx, const ed_fit_row *row)
@@ -68,6 +81,11 @@ int cmd_fit(int argc, char **argv)
     double rho = -1, tau3_start = -1;
     const char *ipopt_hessian = NULL;
     ed_sqp_opts sqo = ed_sqp_defaults();
+    ed_effect fx[ED_FX_COUNT];
+    memset(fx, 0, sizeof fx);
+    int nfx = 0, rounds = 4;
+    double heldout = 0;
+    unsigned long split_seed = 1;
     while (a.i < argc) {
         if (ed_arg_flag(&a, "--help") || ed_arg_flag(&a, "-h")) {
             help();
@@ -91,9 +109,24 @@ int cmd_fit(int argc, char **argv)
             ed_arg_int(&a, "--tau3-every", &tau3_every, 1, 1 << 20) ||
             ed_arg_str(&a, "--k", &kfile))
             continue;
-        const char *iopt = NULL;
-        if (ed_arg_str(&a, "--ipopt-hessian", &ipopt_hessian))
+        const char *iopt = NULL, *wfx = NULL;
+        if (ed_arg_str(&a, "--ipopt-hessian", &ipopt_hessian) ||
+            ed_arg_double(&a, "--heldout", &heldout, 0, 0.9) ||
+            ed_arg_ulong(&a, "--split-seed", &split_seed) ||
+            ed_arg_int(&a, "--effect-rounds", &rounds, 1, 1000))
             continue;
+        if (ed_arg_str(&a, "--with-effect", &wfx)) {
+            ed_err e;
+            if (nfx == ED_FX_COUNT)
+                ed_die("fit: at most %d effects", ED_FX_COUNT);
+            if (ed_effect_parse_spec(wfx, &fx[nfx], &e))
+                ed_die("fit: --with-effect: %s", e.msg);
+            for (int f = 0; f < nfx; f++)
+                if (fx[f].id == fx[nfx].id)
+                    ed_die("fit: --with-effect %s given twice", ed_effect_get_info(fx[f].id)->name);
+            nfx++;
+            continue;
+        }
         if (ed_arg_str(&a, "--ipopt-opt", &iopt)) {
             ed_err e;
             if (ed_sqp_add_opt(&sqo, iopt, &e))
@@ -229,6 +262,7 @@ int cmd_fit(int argc, char **argv)
     memset(&sys, 0, sizeof sys);
     ed_run_files rf;
     memset(&rf, 0, sizeof rf);
+    ed_sample *ho = NULL;
     if (kfile && ed_read_k(kfile, nt, k, &err))
         goto out;
     int tr = ed_dataset_read_truth(&ds, kt, &err);
@@ -255,6 +289,16 @@ int cmd_fit(int argc, char **argv)
         snprintf(split + l, sizeof split - l, "]}");
         ed_dataset_keep_samples(&ds, rank, nranks);
     }
+    if (nfx && nranks > 1) {
+        ed_errf(&err, "--with-effect runs in one process (no MPI ranks)");
+        goto out;
+    }
+    if (nfx && o.update == ED_UPD_SQP) {
+        ed_errf(&err, "--with-effect works with the descent methods, not sqp-ipopt");
+        goto out;
+    }
+    if (heldout > 0 && ed_marker_split(&ds, heldout, split_seed, &ho, &err))
+        goto out;
     if (ed_system_init(&sys, &ds, 1, &err))
         goto out;
     sys.distributed = nranks > 1;
@@ -276,10 +320,12 @@ int cmd_fit(int argc, char **argv)
            ed_update_name(o.update), o.exact ? "exact" : "inexact");
     ed_fit_callbacks cb = {&rf, rank == 0 ? on_row : NULL};
     ed_fit_result res;
-    if (ed_fit(&sys, &o, k, k_true, &cb, &res, &err))
+    if (nfx ? ed_fit_with_effects(&ds, fx, nfx, &o, rounds, k, k_true, &cb, &res, &err)
+            : ed_fit(&sys, &o, k, k_true, &cb, &res, &err))
         goto out;
     if (rank == 0 && (ed_run_write_summary(out, mname, &res, &ds, &err) ||
-                      ed_run_write_k(out, &ds, k, k_true, &err)))
+                      ed_run_write_k(out, &ds, k, k_true, &err) ||
+                      ed_run_write_model(out, &ds, heldout, split_seed, fx, nfx, &err)))
         goto out;
     ed_log(1,
            "fit: %d iterations in %.2f s (%s); exact objective %.6e -> %.6e, k_rel_err %.4f -> "
@@ -291,6 +337,9 @@ out:
     if (rc && ed_comm_rank() == 0)
         fprintf(stderr, "edbench: fit: %s\n", err.msg);
     ed_run_close(&rf);
+    ed_marker_split_free(ho, ds.nsamples);
+    for (int f = 0; f < nfx; f++)
+        ed_effect_free(&fx[f]);
     if (sys.ds)
         ed_system_free(&sys);
     free(k);

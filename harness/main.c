@@ -17,6 +17,8 @@ static const char *usage =
     "  gradcheck DIR          Taylor test of the adjoint gradient\n"
     "  fit DIR --method M -o RUN  fit the parameters (see 'edbench fit --help')\n"
     "  plot RUN... -o FILE.png|pdf|svg  convergence figure (objective vs time and iteration)\n"
+    "  diagnose RUN           read a fit's residual: which effect does the model lack?\n"
+    "  loop DIR --method M -o OUT  fit, diagnose, add the effect, refit (docs/effects.md)\n"
     "\n"
     "'edbench COMMAND --help' describes each command's options.\n"
     "Common options: -v (details of inner solves), -q (errors only).\n";
@@ -65,6 +67,10 @@ static int run_command(const char *c, int argc, char **argv)
         return cmd_plot(argc - 1, argv + 1);
     if (strcmp(c, "fit") == 0)
         return cmd_fit(argc - 1, argv + 1);
+    if (strcmp(c, "diagnose") == 0)
+        return cmd_diagnose(argc - 1, argv + 1);
+    if (strcmp(c, "loop") == 0)
+        return cmd_loop(argc - 1, argv + 1);
     if (strcmp(c, "gradcheck") == 0)
         return cmd_gradcheck(argc - 1, argv + 1);
     fprintf(stderr, "edbench: unknown command '%s' (see 'edbench --help')\n", c);

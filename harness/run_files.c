@@ -1,3 +1,4 @@
+#define _XOPEN_SOURCE 700 /* realpath */
 #include "run_files.h"
 
 #include <cholmod.h>
@@ -275,4 +276,33 @@ int ed_run_write_k(const char *dir, const ed_dataset *ds, const double *k, const
     ed_vtk_field cells[2] = {{"k", 1, k}, {"k_true", 1, k_true}};
     snprintf(path, sizeof path, "%s/k.vtk", dir);
     return ed_write_vtk(path, &ds->mesh, NULL, cells, k_true ? 2 : 1, NULL, 0, err);
+}
+
+int ed_run_write_model(const char *dir, const ed_dataset *ds, double heldout,
+                       unsigned long split_seed, const ed_effect *fx, int nfx, ed_err *err)
+{
+    char abs[4096];
+    json_t *root = json_object();
+    json_object_set_new(root, "dataset", json_string(realpath(ds->dir, abs) ? abs : ds->dir));
+    json_object_set_new(root, "heldout_fraction", json_real(heldout));
+    json_object_set_new(root, "split_seed", json_integer((json_int_t)split_seed));
+    json_t *arr = json_array();
+    for (int f = 0; f < nfx; f++) {
+        const ed_effect_info *in = ed_effect_get_info(fx[f].id);
+        json_t *e = json_object(), *th = json_array(), *pn = json_array();
+        for (int i = 0; i < in->np; i++) {
+            json_array_append_new(th, jnum(fx[f].theta[i]));
+            json_array_append_new(pn, json_string(in->param_names[i]));
+        }
+        json_object_set_new(e, "name", json_string(in->name));
+        json_object_set_new(e, "theta", th);
+        json_object_set_new(e, "param_names", pn);
+        json_array_append_new(arr, e);
+    }
+    json_object_set_new(root, "effects", arr);
+    char path[4200];
+    snprintf(path, sizeof path, "%s/model.json", dir);
+    int rc = write_json(path, root, err);
+    json_decref(root);
+    return rc;
 }

@@ -6,6 +6,7 @@
 #include <stdio.h>
 
 #include "dataset.h"
+#include "effects.h"
 #include "err.h"
 #include "fit.h"
 
@@ -31,6 +32,11 @@ int ed_run_write_summary(const char *dir, const char *method, const ed_fit_resul
 /* k.txt and k.vtk (cell data k, and k_true when given). */
 int ed_run_write_k(const char *dir, const ed_dataset *ds, const double *k, const double *k_true,
                    ed_err *err);
+
+/* model.json: the dataset (absolute path), the held-out split and the
+ * effects in the model with their parameters (read by diagnose and loop). */
+int ed_run_write_model(const char *dir, const ed_dataset *ds, double heldout,
+                       unsigned long split_seed, const ed_effect *fx, int nfx, ed_err *err);
 
 /* Facts about the build and machine, as a JSON object text (malloc'd). */
 char *ed_build_info_json(void);
