@@ -9,6 +9,7 @@
 
 #include "atomic_file.h"
 #include "cli.h"
+#include "effects.h"
 #include "eval_exact.h"
 #include "fsutil.h"
 #include "log.h"
@@ -26,12 +27,28 @@ static const char *help =
     "  --markers N    use N random surface vertices as markers (default: all)\n"
     "  --cache DIR    where meshes are cached (default: $EDBENCH_CACHE or build/cache)\n"
     "  --force        replace DIR if it exists\n"
+    "  --effect NAME[=VALUE]  inject an undeclared effect into the markers only\n"
+    "                 (repeatable; docs/effects.md). The dataset files keep the\n"
+    "                 declared forces, springs and material; truth/generator.json\n"
+    "                 records each effect and its parameters.\n"
     "The dataset holds problem.json, mesh.node/.ele, samples/NNN.txt and truth/\n"
     "(k.txt and generator.json, for scoring only).\n";
 
-/* Exact solve of every sample at k_true; markers = S x + noise. */
-static int fill_markers(ed_dataset *ds, const double *k_true, double noise, unsigned long seed,
-                        double *worst_res, ed_err *err)
+static void print_effects(void)
+{
+    printf("Effects (VALUE in the given unit; without VALUE, the default of docs/effects.md):\n");
+    for (int i = 0; i < ED_FX_COUNT; i++) {
+        const ed_effect_info *in = ed_effect_get_info(i);
+        printf("  %-11s [%s] %s\n", in->name, in->units, in->summary);
+    }
+}
+
+/* Exact solve of every sample of ds at k_true; the markers of out (the same
+ * samples and marker vertices) = observe(S x) + noise, with the frame
+ * effects among fx about centroid. */
+static int fill_markers(const ed_dataset *ds, ed_dataset *out, const ed_effect *fx, int nfx,
+                        const double *centroid, const double *k_true, double noise,
+                        unsigned long seed, double *worst_res, ed_err *err)
 {
     ed_system sys;
     if (ed_system_init(&sys, ds, 1, err))
@@ -51,13 +68,16 @@ static int fill_markers(ed_dataset *ds, const double *k_true, double noise, unsi
         ed_rng rng;
         ed_rng_seed(&rng, seed, 77);
         for (int j = 0; j < ds->nsamples; j++) {
-            ed_sample *s = &ds->samples[j];
+            ed_sample *s = &out->samples[j];
             if (ev.fst[j].rel_res > *worst_res)
                 *worst_res = ev.fst[j].rel_res;
             for (int q = 0; q < s->nmarker; q++)
                 for (int i = 0; i < 3; i++)
-                    s->marker[3 * q + i] = ev.x[j][3 * s->marker_v[q] + i] +
-                                           (noise > 0 ? noise * ed_rng_normal(&rng) : 0);
+                    s->marker[3 * q + i] = ev.x[j][3 * s->marker_v[q] + i];
+            ed_effects_observe(fx, nfx, centroid, s->marker, s->nmarker);
+            for (int q = 0; q < s->nmarker; q++)
+                for (int i = 0; i < 3; i++)
+                    s->marker[3 * q + i] += noise > 0 ? noise * ed_rng_normal(&rng) : 0;
             ed_log(1, "generate: sample %d: %d Newton steps, residual %.2e, %.2f s", j,
                    ev.fst[j].iters, ev.fst[j].rel_res, ev.fst[j].time_s);
         }
@@ -67,6 +87,138 @@ static int fill_markers(ed_dataset *ds, const double *k_true, double noise, unsi
     return rc;
 }
 
+/* --effect NAME[=VALUE] */
+static void parse_effect(const char *spec, ed_effect *fx, double *value, int *nfx)
+{
+    char name[64];
+    const char *eq = strchr(spec, '=');
+    size_t nl = eq ? (size_t)(eq - spec) : strlen(spec);
+    snprintf(name, sizeof name, "%.*s", (int)(nl < sizeof name ? nl : sizeof name - 1), spec);
+    int id = ed_effect_find(name);
+    if (id < 0) {
+        char list[256] = "";
+        for (int i = 0; i < ED_FX_COUNT; i++) {
+            strcat(list, i ? ", " : "");
+            strcat(list, ed_effect_get_info(i)->name);
+        }
+        ed_die("generate: --effect: unknown effect '%s' (%s)", name, list);
+    }
+    for (int i = 0; i < *nfx; i++)
+        if (fx[i].id == id)
+            ed_die("generate: --effect %s is given twice", name);
+    double v = NAN;
+    if (eq) {
+        char *end;
+        v = strtod(eq + 1, &end);
+        if (end == eq + 1 || *end || isnan(v))
+            ed_die("generate: --effect %s: VALUE must be a number, got '%s'", name, eq + 1);
+        ed_err err;
+        if (ed_effect_check_value(id, v, &err))
+            ed_die("generate: %s", err.msg);
+    }
+    memset(&fx[*nfx], 0, sizeof fx[*nfx]);
+    fx[*nfx].id = id;
+    value[*nfx] = v;
+    (*nfx)++;
+}
+
+static void json_array(FILE *f, const double *v, int n)
+{
+    fputc('[', f);
+    for (int i = 0; i < n; i++)
+        fprintf(f, "%s%.17g", i ? ", " : "", v[i]);
+    fputc(']', f);
+}
+
+/* The markers with the effects: each effect's theta from its VALUE (own
+ * substream of the seed); with sag, the declared mesh becomes the sagged
+ * capture of the generated rest shape; the truth model is the generated
+ * dataset with the model-side effects; markers = observe(S x_truth) + noise.
+ * *json receives the "effects" array for truth/generator.json. */
+static int inject_effects(ed_dataset *ds, const double *k_true, ed_effect *fx, int nfx,
+                          const double *value, double noise, unsigned long seed, double *worst,
+                          char **json, ed_err *err)
+{
+    for (int i = 0; i < nfx; i++) {
+        if (ed_effect_inject_theta(fx[i].id, ds, value[i], seed, fx[i].theta, err))
+            return -1;
+        const ed_effect_info *in = ed_effect_get_info(fx[i].id);
+        ed_log(1, "generate: effect %s = %.6g %s%s", in->name,
+               ed_effect_value(fx[i].id, fx[i].theta), in->units,
+               isnan(value[i]) ? " (default)" : "");
+    }
+    ed_dataset rest, truth;
+    if (ed_dataset_clone(ds, &rest, err))
+        return -1;
+    ed_effect model[ED_FX_COUNT];
+    int nmodel = 0, isag = -1;
+    for (int i = 0; i < nfx; i++) {
+        if (fx[i].id == ED_FX_SAG)
+            isag = i;
+        else
+            model[nmodel++] = fx[i];
+    }
+    double sag_dir[3] = {0, 0, 0}, sag_max = 0;
+    if (isag >= 0) {
+        ed_sag_direction(ds, sag_dir);
+        if (ed_effect_sag_capture(ds, k_true, fx[isag].theta[0], err)) {
+            ed_dataset_free(&rest);
+            return -1;
+        }
+        for (int v = 0; v < ds->mesh.nv; v++) {
+            double d = 0;
+            for (int c = 0; c < 3; c++) {
+                double e = ds->mesh.X[3 * v + c] - rest.mesh.X[3 * v + c];
+                d += e * e;
+            }
+            sag_max = fmax(sag_max, sqrt(d));
+        }
+        ed_log(1, "generate: sagged capture: largest vertex displacement %.3g", sag_max);
+    }
+    int rc = ed_effects_apply(&rest, model, nmodel, &truth, err);
+    ed_dataset_free(&rest);
+    if (rc)
+        return -1;
+    /* the frame turns about the centroid of the mesh the dataset declares */
+    double c[3];
+    ed_mesh_centroid(&ds->mesh, c);
+    rc = fill_markers(&truth, ds, fx, nfx, c, k_true, noise, seed, worst, err);
+    ed_dataset_free(&truth);
+    if (rc)
+        return -1;
+    size_t len = 0;
+    FILE *f = open_memstream(json, &len);
+    if (!f)
+        return ed_errf(err, "out of memory");
+    fputc('[', f);
+    for (int i = 0; i < nfx; i++) {
+        const ed_effect_info *in = ed_effect_get_info(fx[i].id);
+        fprintf(f,
+                "%s\n    {\"name\": \"%s\", \"value\": %.17g, \"default\": %s, \"units\": "
+                "\"%s\",\n     \"param_names\": [",
+                i ? "," : "", in->name, ed_effect_value(fx[i].id, fx[i].theta),
+                isnan(value[i]) ? "true" : "false", in->units);
+        for (int p = 0; p < in->np; p++)
+            fprintf(f, "%s\"%s\"", p ? ", " : "", in->param_names[p]);
+        fprintf(f, "],\n     \"theta\": ");
+        json_array(f, fx[i].theta, in->np);
+        if (fx[i].id == ED_FX_FRAME) {
+            fprintf(f, ",\n     \"centroid\": ");
+            json_array(f, c, 3);
+        }
+        if (fx[i].id == ED_FX_SAG) {
+            fprintf(f, ",\n     \"direction\": ");
+            json_array(f, sag_dir, 3);
+            fprintf(f, ", \"max_displacement\": %.17g", sag_max);
+        }
+        fputc('}', f);
+    }
+    fputs(nfx ? "\n  ]" : "]", f);
+    if (fclose(f) || !*json)
+        return ed_errf(err, "out of memory");
+    return 0;
+}
+
 int cmd_generate(int argc, char **argv)
 {
     ed_args a = {argc, argv, 1, "generate"};
@@ -74,10 +226,19 @@ int cmd_generate(int argc, char **argv)
     ed_gen_opts o = {.seed = 1};
     double noise = 0;
     int force = 0;
+    ed_effect fx[ED_FX_COUNT];
+    double fx_value[ED_FX_COUNT];
+    int nfx = 0;
+    const char *spec = NULL;
     while (a.i < argc) {
         if (ed_arg_flag(&a, "--help") || ed_arg_flag(&a, "-h")) {
             fputs(help, stdout);
+            print_effects();
             return 0;
+        }
+        if (ed_arg_str(&a, "--effect", &spec)) {
+            parse_effect(spec, fx, fx_value, &nfx);
+            continue;
         }
         if (ed_arg_common(&a) || ed_arg_str(&a, "-o", &out) ||
             ed_arg_int(&a, "--samples", &o.samples, 1, 100000) ||
@@ -135,7 +296,11 @@ int cmd_generate(int argc, char **argv)
         omp_set_num_threads(1);
     ds.noise = noise > 0 ? noise : 0;
     double worst = 0;
-    rc = fill_markers(&ds, k_true, noise, o.seed, &worst, &err);
+    char *fxjson = NULL;
+    if (nfx == 0)
+        rc = fill_markers(&ds, &ds, NULL, 0, NULL, k_true, noise, o.seed, &worst, &err);
+    else
+        rc = inject_effects(&ds, k_true, fx, nfx, fx_value, noise, o.seed, &worst, &fxjson, &err);
     char tmp[4200], path[4300];
     snprintf(tmp, sizeof tmp, "%s.tmp.%ld", out, (long)getpid());
     if (!rc)
@@ -155,8 +320,8 @@ int cmd_generate(int argc, char **argv)
         if (!rc) {
             fprintf(af.f,
                     "{\n  \"problem\": \"%s\",\n  \"seed\": %lu,\n  \"noise\": %.17g,\n"
-                    "  \"truth_rel_residual_max\": %.3g,\n  \"effects\": [],\n  \"info\": %s\n}\n",
-                    name, o.seed, noise, worst, info ? info : "{}");
+                    "  \"truth_rel_residual_max\": %.3g,\n  \"effects\": %s,\n  \"info\": %s\n}\n",
+                    name, o.seed, noise, worst, fxjson ? fxjson : "[]", info ? info : "{}");
             rc = ed_atomic_commit(&af, &err);
         }
     }
@@ -170,6 +335,7 @@ int cmd_generate(int argc, char **argv)
     }
     free(k_true);
     free(info);
+    free(fxjson);
     ed_dataset_free(&ds);
     return rc ? 1 : 0;
 }
