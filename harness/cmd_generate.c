@@ -1,7 +1,6 @@
 /* edbench generate NAME -o DIR: a synthetic dataset whose markers come from
  * an exact forward solve at the ground truth (plus optional noise). */
 #include <math.h>
-#include <omp.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -290,10 +289,6 @@ int cmd_generate(int argc, char **argv)
            ds.mesh.nt, ds.nsamples, ed_now() - t0);
     for (int j = 0; j < ds.nsamples; j++)
         ds.samples[j].index_base = 1;
-    /* With one sample the tet loops would run on several threads, whose
-     * atomic sums vary in the last bit: keep the data bit-reproducible. */
-    if (ds.nsamples == 1)
-        omp_set_num_threads(1);
     ds.noise = noise > 0 ? noise : 0;
     double worst = 0;
     char *fxjson = NULL;

@@ -6,6 +6,137 @@
 
 #include "tet_kernel.h"
 
+/* Buffers for the per-tet contributions, one per call in progress: calls
+ * may run concurrently (samples on different threads), so each takes a free
+ * buffer from this list and gives it back when done. */
+typedef struct scratch_buf {
+    struct scratch_buf *next;
+    double *buf;
+    size_t cap; /* doubles */
+    int busy;
+} scratch_buf;
+
+struct ed_system_scratch {
+    scratch_buf *head;
+};
+
+static void scratch_give(const ed_system *sys, scratch_buf *b)
+{
+    (void)sys;
+    if (!b)
+        return;
+#pragma omp critical(ed_system_scratch)
+    b->busy = 0;
+}
+
+/* A buffer of at least n doubles, or NULL (out of memory: the caller then
+ * runs its tet loop serially, with the same result). */
+static scratch_buf *scratch_take(const ed_system *sys, size_t n)
+{
+    ed_system_scratch *sc = sys->scratch;
+    scratch_buf *b = NULL;
+    if (!sc)
+        return NULL;
+#pragma omp critical(ed_system_scratch)
+    {
+        for (b = sc->head; b && b->busy; b = b->next)
+            ;
+        if (!b) {
+            b = calloc(1, sizeof *b);
+            if (b) {
+                b->next = sc->head;
+                sc->head = b;
+            }
+        }
+        if (b)
+            b->busy = 1;
+    }
+    if (b && b->cap < n) {
+        free(b->buf);
+        b->buf = malloc(sizeof(double) * n);
+        b->cap = b->buf ? n : 0;
+    }
+    if (b && !b->buf) {
+        scratch_give(sys, b);
+        b = NULL;
+    }
+    return b;
+}
+
+static void scratch_free(ed_system_scratch *sc)
+{
+    if (!sc)
+        return;
+    for (scratch_buf *b = sc->head, *nx; b; b = nx) {
+        nx = b->next;
+        free(b->buf);
+        free(b);
+    }
+    free(sc);
+}
+
+/* vertex -> (tet, corner) CSR, each vertex's entries by increasing tet */
+static int build_vertex_map(ed_system *sys, ed_err *err)
+{
+    const ed_mesh *m = sys->mesh;
+    sys->vt_ptr = ed_calloc((size_t)m->nv + 1, sizeof(int), err);
+    sys->vt_idx = ed_calloc((size_t)4 * (size_t)m->nt + 1, sizeof(int), err);
+    if (!sys->vt_ptr || !sys->vt_idx)
+        return -1;
+    int *ptr = sys->vt_ptr;
+    for (int i = 0; i < 4 * m->nt; i++)
+        ptr[m->tet[i] + 1]++;
+    for (int v = 0; v < m->nv; v++)
+        ptr[v + 1] += ptr[v];
+    int *fill = ed_calloc((size_t)m->nv + 1, sizeof(int), err);
+    if (!fill)
+        return -1;
+    memcpy(fill, ptr, sizeof(int) * (size_t)m->nv);
+    for (int i = 0; i < 4 * m->nt; i++)
+        sys->vt_idx[fill[m->tet[i]]++] = i;
+    free(fill);
+    return 0;
+}
+
+/* Hessian entry -> packed per-tet values CSR, each entry's by increasing tet */
+static int build_entry_map(ed_system *sys, ed_err *err)
+{
+    const ed_mesh *m = sys->mesh;
+    const ed_hess_pattern *p = &sys->pattern;
+    sys->hz_off = ed_calloc((size_t)m->nt + 1, sizeof(int), err);
+    sys->hz_ptr = ed_calloc((size_t)p->nnz + 1, sizeof(int), err);
+    if (!sys->hz_off || !sys->hz_ptr)
+        return -1;
+    for (int t = 0; t < m->nt; t++) {
+        const int *map = p->tetmap + 144 * (size_t)t;
+        int c = 0;
+        for (int e = 0; e < 144; e++)
+            if (map[e] >= 0) {
+                c++;
+                sys->hz_ptr[map[e] + 1]++;
+            }
+        sys->hz_off[t + 1] = sys->hz_off[t] + c;
+    }
+    for (int q = 0; q < p->nnz; q++)
+        sys->hz_ptr[q + 1] += sys->hz_ptr[q];
+    sys->hz_idx = ed_calloc((size_t)sys->hz_off[m->nt] + 1, sizeof(int), err);
+    int *fill = ed_calloc((size_t)p->nnz + 1, sizeof(int), err);
+    if (!sys->hz_idx || !fill) {
+        free(fill);
+        return -1;
+    }
+    memcpy(fill, sys->hz_ptr, sizeof(int) * (size_t)p->nnz);
+    for (int t = 0; t < m->nt; t++) {
+        const int *map = p->tetmap + 144 * (size_t)t;
+        int c = sys->hz_off[t];
+        for (int e = 0; e < 144; e++)
+            if (map[e] >= 0)
+                sys->hz_idx[fill[map[e]]++] = c++;
+    }
+    free(fill);
+    return 0;
+}
+
 int ed_system_init(ed_system *sys, const ed_dataset *ds, int build_pattern, ed_err *err)
 {
     memset(sys, 0, sizeof *sys);
@@ -38,11 +169,18 @@ int ed_system_init(ed_system *sys, const ed_dataset *ds, int build_pattern, ed_e
             goto fail;
         }
     }
+    if (build_vertex_map(sys, err))
+        goto fail;
     if (build_pattern) {
         if (ed_hess_pattern_build(&ds->mesh, &sys->pattern, err))
             goto fail;
         sys->have_pattern = 1;
+        if (build_entry_map(sys, err))
+            goto fail;
     }
+    sys->scratch = ed_calloc(1, sizeof *sys->scratch, err);
+    if (!sys->scratch)
+        goto fail;
     return 0;
 fail:
     ed_system_free(sys);
@@ -58,6 +196,12 @@ void ed_system_free(ed_system *sys)
     free(sys->fext_norm);
     if (sys->have_pattern)
         ed_hess_pattern_free(&sys->pattern);
+    free(sys->vt_ptr);
+    free(sys->vt_idx);
+    free(sys->hz_off);
+    free(sys->hz_ptr);
+    free(sys->hz_idx);
+    scratch_free(sys->scratch);
     memset(sys, 0, sizeof *sys);
 }
 
@@ -71,33 +215,81 @@ static inline void gather(const ed_mesh *m, int t, const double *x, double *xs)
     }
 }
 
+static inline void scatter_add(const ed_mesh *m, int t, const double *o, double *out)
+{
+    for (int a = 0; a < 4; a++)
+        for (int i = 0; i < 3; i++)
+            out[3 * m->tet[4 * t + a] + i] += o[3 * a + i];
+}
+
+/* out[v] = sum of contrib[4 t + a] (3 each) over v's (t, a), by increasing t:
+ * the same additions in the same order as scatter_add over t = 0, 1, ... */
+static void gather_sum(const ed_system *sys, const double *contrib, double *out)
+{
+    const int nv = sys->mesh->nv;
+    const int *ptr = sys->vt_ptr, *idx = sys->vt_idx;
+#pragma omp parallel for schedule(static)
+    for (int v = 0; v < nv; v++) {
+        double s0 = 0, s1 = 0, s2 = 0;
+        for (int p = ptr[v]; p < ptr[v + 1]; p++) {
+            const double *c = contrib + 3 * (size_t)idx[p];
+            s0 += c[0];
+            s1 += c[1];
+            s2 += c[2];
+        }
+        out[3 * v] = s0;
+        out[3 * v + 1] = s1;
+        out[3 * v + 2] = s2;
+    }
+}
+
 double ed_system_energy(const ed_system *sys, int j, const double *k, const double *x, double *grad)
 {
     const ed_mesh *m = sys->mesh;
     const ed_material *mat = &sys->ds->mat;
     const ed_sample *s = &sys->ds->samples[j];
     const double *fe = sys->fext[j];
+    const size_t nt = (size_t)m->nt;
+    /* per tet: 12 gradient entries (if grad), then the energies */
+    scratch_buf *sb = scratch_take(sys, grad ? 13 * nt : nt);
+    double *contrib = sb ? sb->buf : NULL, *etet = sb ? sb->buf + (grad ? 12 * nt : 0) : NULL;
     double E = 0;
     int bad = 0;
-    if (grad)
+    if (grad && !sb)
         memset(grad, 0, sizeof(double) * (size_t)sys->n);
-#pragma omp parallel for reduction(+ : E) reduction(| : bad) schedule(static)
-    for (int t = 0; t < m->nt; t++) {
-        double xs[12], g[12], c[3];
-        gather(m, t, x, xs);
-        ed_coef(mat, k[t], c);
-        double e = ed_k_energy_grad(c, m->Bm + 9 * t, m->vol[t], xs, g);
-        if (!isfinite(e)) {
-            bad |= 1;
-            continue;
+    if (sb) {
+#pragma omp parallel for schedule(static)
+        for (int t = 0; t < m->nt; t++) {
+            double xs[12], g[12], c[3];
+            gather(m, t, x, xs);
+            ed_coef(mat, k[t], c);
+            etet[t] = ed_k_energy_grad(c, m->Bm + 9 * t, m->vol[t], xs,
+                                       grad ? contrib + 12 * (size_t)t : g);
         }
-        E += e;
-        if (grad)
-            for (int a = 0; a < 4; a++)
-                for (int i = 0; i < 3; i++) {
-#pragma omp atomic
-                    grad[3 * m->tet[4 * t + a] + i] += g[3 * a + i];
-                }
+        for (int t = 0; t < m->nt; t++) {
+            if (!isfinite(etet[t])) {
+                bad = 1;
+                break;
+            }
+            E += etet[t];
+        }
+        if (grad && !bad)
+            gather_sum(sys, contrib, grad);
+        else if (grad)
+            memset(grad, 0, sizeof(double) * (size_t)sys->n);
+        scratch_give(sys, sb);
+    } else {
+        for (int t = 0; t < m->nt && !bad; t++) {
+            double xs[12], g[12], c[3];
+            gather(m, t, x, xs);
+            ed_coef(mat, k[t], c);
+            double e = ed_k_energy_grad(c, m->Bm + 9 * t, m->vol[t], xs, g);
+            if (!isfinite(e))
+                bad = 1;
+            E += e;
+            if (grad)
+                scatter_add(m, t, g, grad);
+        }
     }
     if (bad)
         return INFINITY;
@@ -127,19 +319,38 @@ void ed_system_hessian(const ed_system *sys, int j, const double *k, const doubl
     const ed_material *mat = &sys->ds->mat;
     const ed_sample *s = &sys->ds->samples[j];
     const ed_hess_pattern *p = &sys->pattern;
-    memset(vals, 0, sizeof(double) * (size_t)p->nnz);
-#pragma omp parallel for schedule(static)
+    scratch_buf *sb = scratch_take(sys, (size_t)sys->hz_off[m->nt]);
+    double *hz = sb ? sb->buf : NULL;
+    if (!hz)
+        memset(vals, 0, sizeof(double) * (size_t)p->nnz);
+#pragma omp parallel for schedule(static) if (hz)
     for (int t = 0; t < m->nt; t++) {
         double xs[12], H[144], c[3];
         gather(m, t, x, xs);
         ed_coef(mat, k[t], c);
         ed_k_hessian(c, m->Bm + 9 * t, m->vol[t], xs, project, H);
-        const int *map = p->tetmap + 144 * t;
-        for (int e = 0; e < 144; e++)
-            if (map[e] >= 0) {
-#pragma omp atomic
-                vals[map[e]] += H[e];
-            }
+        const int *map = p->tetmap + 144 * (size_t)t;
+        if (hz) {
+            double *o = hz + sys->hz_off[t];
+            for (int e = 0; e < 144; e++)
+                if (map[e] >= 0)
+                    *o++ = H[e];
+        } else {
+            for (int e = 0; e < 144; e++)
+                if (map[e] >= 0)
+                    vals[map[e]] += H[e];
+        }
+    }
+    if (hz) {
+        const int *ptr = sys->hz_ptr, *idx = sys->hz_idx;
+#pragma omp parallel for schedule(static)
+        for (int q = 0; q < p->nnz; q++) {
+            double sum = 0;
+            for (int r = ptr[q]; r < ptr[q + 1]; r++)
+                sum += hz[idx[r]];
+            vals[q] = sum;
+        }
+        scratch_give(sys, sb);
     }
     for (int q = 0; q < s->nspring; q++)
         for (int i = 0; i < 3; i++)
@@ -152,19 +363,23 @@ void ed_system_hvp(const ed_system *sys, int j, const double *k, const double *x
     const ed_mesh *m = sys->mesh;
     const ed_material *mat = &sys->ds->mat;
     const ed_sample *s = &sys->ds->samples[j];
-    memset(out, 0, sizeof(double) * (size_t)sys->n);
-#pragma omp parallel for schedule(static)
+    scratch_buf *sb = scratch_take(sys, 12 * (size_t)m->nt);
+    double *contrib = sb ? sb->buf : NULL;
+    if (!contrib)
+        memset(out, 0, sizeof(double) * (size_t)sys->n);
+#pragma omp parallel for schedule(static) if (contrib)
     for (int t = 0; t < m->nt; t++) {
         double xs[12], vs[12], o[12], c[3];
         gather(m, t, x, xs);
         gather(m, t, v, vs);
         ed_coef(mat, k[t], c);
-        ed_k_hvp(c, m->Bm + 9 * t, m->vol[t], xs, vs, o);
-        for (int a = 0; a < 4; a++)
-            for (int i = 0; i < 3; i++) {
-#pragma omp atomic
-                out[3 * m->tet[4 * t + a] + i] += o[3 * a + i];
-            }
+        ed_k_hvp(c, m->Bm + 9 * t, m->vol[t], xs, vs, contrib ? contrib + 12 * (size_t)t : o);
+        if (!contrib)
+            scatter_add(m, t, o, out);
+    }
+    if (contrib) {
+        gather_sum(sys, contrib, out);
+        scratch_give(sys, sb);
     }
     for (int q = 0; q < s->nspring; q++)
         for (int i = 0; i < 3; i++)

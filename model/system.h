@@ -1,13 +1,21 @@
 /* The quasistatic system of one sample: total energy
  *   E_j(x; k) = sum_t vol_t Psi(F_t; k_t) + sum_s stiff_s/2 |x_v - anchor_s|^2 - fext_j . x
  * whose force is f_j(k, x) = -grad_x E_j (the paper's f, with springs as
- * internal forces). J_x = -Hessian, J_k = -d(grad_x E)/dk. */
+ * internal forces). J_x = -Hessian, J_k = -d(grad_x E)/dk.
+ *
+ * Assembly is deterministic: the tet loops write each tet's contributions
+ * to a per-tet buffer in parallel, then every vertex (or Hessian entry) sums
+ * its tets' contributions in increasing tet order. Energies, forces,
+ * Hessian-vector products and Hessians are therefore bitwise the same for
+ * any number of OpenMP threads, and equal to a serial loop over the tets. */
 #ifndef ED_SYSTEM_H
 #define ED_SYSTEM_H
 
 #include "dataset.h"
 #include "err.h"
 #include "hess_pattern.h"
+
+typedef struct ed_system_scratch ed_system_scratch; /* per-call buffers (system.c) */
 
 typedef struct {
     const ed_dataset *ds;
@@ -20,6 +28,13 @@ typedef struct {
     int have_pattern;
     int distributed; /* samples are split across MPI ranks: sums go through solvers/comm.h */
     int sample_first, sample_stride; /* local sample j is the dataset's first + j * stride */
+    /* vertex v's incident (tet, corner) pairs 4 t + a, by increasing t: vt_idx[vt_ptr[v] ..] */
+    int *vt_ptr, *vt_idx; /* nv + 1, 4 nt */
+    /* with the pattern: Hessian entry q's contributions, as indices into the
+     * per-tet packed upper-triangle values (tet t from hz_off[t]), by increasing t */
+    int *hz_off;          /* nt + 1 */
+    int *hz_ptr, *hz_idx; /* nnz + 1, hz_off[nt] */
+    ed_system_scratch *scratch;
 } ed_system;
 
 /* The dataset's number of local sample j, for messages. */
