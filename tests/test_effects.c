@@ -490,6 +490,7 @@ static void test_sag(void)
         down += fx.sag_U[3 * v + 2];
     CHECK(sqrt(rn) <= 1e-10 * sqrt(bn), "H U - b: rel %.3g", sqrt(rn / bn));
     CHECK(down < 0, "the sag does not go down");
+    free(HU);
     ed_system_free(&sys);
     body.nsamples = cube.nsamples;
     ed_dataset_free(&body);
@@ -536,6 +537,18 @@ static void test_sag(void)
     CHECK(err[0] < 0.1 * disp[0], "not first order: error %g of %g", err[0], disp[0]);
     CHECK(err[0] / err[1] > 3.5 && err[0] / err[1] < 4.5, "error ratio %g (expected ~4)",
           err[0] / err[1]);
+    /* with declared gravity: its direction, and its magnitude as the default */
+    ed_dataset gd;
+    ed_dataset_clone(&cube, &gd, &e);
+    gd.gravity[1] = -2.5;
+    ed_sag_direction(&gd, d);
+    CHECK(d[0] == 0 && d[1] == -1 && d[2] == 0, "sag direction with gravity");
+    CHECK(ed_effect_inject_theta(ED_FX_SAG, &gd, NAN, 1, th, &e) == 0 && th[0] == 2.5,
+          "sag default with gravity: %g", th[0]);
+    gd.density = 0;
+    CHECK(ed_effect_inject_theta(ED_FX_SAG, &gd, NAN, 1, th, &e) != 0 && strstr(e.msg, "density"),
+          "sag with density 0 accepted");
+    ed_dataset_free(&gd);
     /* errors */
     ed_effect nu = {.id = ED_FX_SAG, .theta = {0.1}};
     ed_dataset out;
