@@ -38,6 +38,10 @@ bench: build
 bench-gpu: build
 	bash scripts/bench_gpu.sh $(BUILD)/edbench
 
+.PHONY: bench-sqp
+bench-sqp: build
+	bash scripts/bench_sqp.sh $(BUILD)/edbench
+
 format:
 	clang-format -i $$(git ls-files '*.c' '*.h' '*.cu' '*.cuh')
 

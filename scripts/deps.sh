@@ -5,7 +5,7 @@ set -euo pipefail
 PKGS=(cmake make gcc g++ pkg-config
       libsuitesparse-dev liblbfgs-dev coinor-libipopt-dev libgsl-dev libjansson-dev
       libopenblas-dev libgmsh-dev tetgen libcgal-demo gnuplot-nox
-      libopenmpi-dev openmpi-bin python3)
+      libopenmpi-dev openmpi-bin python3 time)
 missing=()
 for p in "${PKGS[@]}"; do
     st=$(dpkg-query -W -f='${Status}' "$p" 2>/dev/null || true)

@@ -74,7 +74,10 @@ double ed_sqp_memory_estimate(const ed_sqp_nlp *p, int limited_memory, double fi
 /* The fill factor guess max(30, 2 N^(1/3)): nested dissection of a 3D mesh
  * gives nnz(L) ~ N^(4/3). Calibrated on the cube (MUMPS 5.5 through Ipopt
  * 3.11, peak RSS over a run without Ipopt): res 5 (N = 4638) 65 MB
- * measured, res 7 (N = 11274) 240 MB. */
+ * measured, res 7 (N = 11274) 240 MB. With PORD ordering (edbench's
+ * mumps_pivot_order = 4) it errs high: res-8 cube (N = 16194) 0.39 GiB
+ * estimated, 0.28 GiB peak RSS; teddy with 8,377 tets and 2 samples
+ * (N = 33637) 0.92 GiB estimated, 0.39 GiB peak. */
 double ed_sqp_fill_guess(const ed_sqp_nlp *p);
 
 #endif

@@ -55,7 +55,7 @@ int ed_sqp_add_opt(ed_sqp_opts *so, const char *nv, ed_err *err)
 int ed_sqp_settings(const ed_sqp_opts *so, const ed_system *sys, int max_iter, double C0,
                     ed_sqp_setting *out, int cap)
 {
-    ed_sqp_setting s[8];
+    ed_sqp_setting s[ED_SQP_NSETTINGS];
     memset(s, 0, sizeof s);
     int n = 0;
     s[n].name = "hessian_approximation";
@@ -75,6 +75,18 @@ int ed_sqp_settings(const ed_sqp_opts *so, const ed_system *sys, int max_iter, d
         s[n].type = 1;
         s[n++].dval = C0 > 0 && isfinite(C0) ? 1 / C0 : 1;
     }
+    /* a warm start: (x_j(k0), k0) is feasible and k0 interior, the bounds
+     * inactive in the unobservable directions of k: start the barrier at
+     * a tenth of tol, with bound multipliers mu / slack (see sqp_opts.h) */
+    s[n].name = "mu_strategy";
+    s[n].type = 2;
+    s[n++].sval = "monotone";
+    s[n].name = "mu_init";
+    s[n].type = 1;
+    s[n++].dval = 1e-9;
+    s[n].name = "bound_mult_init_method";
+    s[n].type = 2;
+    s[n++].sval = "mu-based";
     s[n].name = "print_level";
     s[n].type = 0;
     s[n++].ival = so->print_level >= 0 ? so->print_level : (ed_log_level >= 2 ? 5 : 0);
@@ -84,6 +96,9 @@ int ed_sqp_settings(const ed_sqp_opts *so, const ed_system *sys, int max_iter, d
     s[n].name = "linear_solver";
     s[n].type = 2;
     s[n++].sval = "mumps";
+    s[n].name = "mumps_pivot_order";
+    s[n].type = 0;
+    s[n++].ival = 4;
     int m = n < cap ? n : cap;
     memcpy(out, s, sizeof(ed_sqp_setting) * (size_t)m);
     return m;
@@ -93,8 +108,8 @@ char *ed_sqp_meta_json(const ed_sqp_opts *so, const ed_system *sys, int max_iter
 {
     json_t *root = json_object();
     json_object_set_new(root, "version", json_string(EDBENCH_IPOPT_VERSION));
-    ed_sqp_setting s[8];
-    int n = ed_sqp_settings(so, sys, max_iter, NAN, s, 8);
+    ed_sqp_setting s[ED_SQP_NSETTINGS];
+    int n = ed_sqp_settings(so, sys, max_iter, NAN, s, ED_SQP_NSETTINGS);
     json_t *st = json_object();
     for (int i = 0; i < n; i++)
         json_object_set_new(st, s[i].name,
@@ -113,10 +128,9 @@ char *ed_sqp_meta_json(const ed_sqp_opts *so, const ed_system *sys, int max_iter
      * alone (a --ipopt-opt listed above overrides the one of its name) */
     json_object_set_new(
         root, "defaults_kept",
-        json_pack("{sfsfsisfsfsssfsssfsfsfsisssisf}", "tol", 1e-8, "acceptable_tol", 1e-6,
-                  "acceptable_iter", 15, "dual_inf_tol", 1.0, "compl_inf_tol", 1e-4, "mu_strategy",
-                  "monotone (Ipopt switches to adaptive with limited-memory)", "mu_init", 0.1,
-                  "nlp_scaling_method", "gradient-based", "nlp_scaling_max_gradient", 100.0,
+        json_pack("{sfsfsisfsfsfsssfsfsfsisssisf}", "tol", 1e-8, "acceptable_tol", 1e-6,
+                  "acceptable_iter", 15, "dual_inf_tol", 1.0, "compl_inf_tol", 1e-4, "mu_min",
+                  1e-11, "nlp_scaling_method", "gradient-based", "nlp_scaling_max_gradient", 100.0,
                   "bound_relax_factor", 1e-8, "bound_push", 1e-2, "limited_memory_max_history", 6,
                   "line_search_method", "filter", "mumps_mem_percent", 1000, "mumps_pivtol", 1e-6));
     json_object_set_new(root, "variables", json_string("x_1..x_J (3 nv each), then k (nt)"));

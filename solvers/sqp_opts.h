@@ -39,6 +39,9 @@ typedef struct {
     const char *sval;
 } ed_sqp_setting;
 
+/* At least the number of settings ed_sqp_settings returns. */
+#define ED_SQP_NSETTINGS 16
+
 /* The options edbench itself gives Ipopt for this system (before the
  * --ipopt-opt ones), in order; returns their count (<= cap):
  *   hessian_approximation  exact | limited-memory (so->hessian)
@@ -54,9 +57,34 @@ typedef struct {
  *                          Hessian; limited-memory converges instead of
  *                          diverging). C0 = NaN (meta.json, before the
  *                          fit) leaves it out.
+ *   mu_strategy            monotone, also with limited-memory (where Ipopt
+ *                          would pick adaptive)
+ *   mu_init                1e-9 (a tenth of tol; Ipopt's default is 0.1)
+ *   bound_mult_init_method mu-based (z = mu / slack; default: z = 1)
+ *                          The start is a warm start: (X(k0), k0) is
+ *                          feasible and k0 lies inside [kmin, kmax]. With a
+ *                          large mu the barrier subproblems' minimizers lie
+ *                          far away in the directions of k the markers do
+ *                          not see (the objective is nearly flat there,
+ *                          curved only by tau3), and Ipopt walks there and
+ *                          back: on the res-8 cube, mu_init = 0.1 took k to
+ *                          k_rel_err 5 with the objective 80x its start
+ *                          after 8 iterations; adaptive mu starts at 1 and
+ *                          is worse. With mu_init = 1e-9 and multipliers
+ *                          consistent with it, Ipopt takes Newton steps on
+ *                          the KKT system from the start (6 iterations on
+ *                          the res-8 cube, 9 on the 8,000-tet teddy); the
+ *                          fraction-to-the-boundary rule still keeps k
+ *                          strictly inside its bounds.
  *   print_level            so->print_level (see above)
  *   sb                     yes (no banner)
- *   linear_solver          mumps (the Debian build's only solver) */
+ *   linear_solver          mumps (the Debian build's only solver)
+ *   mumps_pivot_order      4 (PORD, built into every MUMPS): MUMPS's
+ *                          automatic choice (AMF here) costs 2-3x the time
+ *                          and 2x the memory per factorization of the KKT
+ *                          matrix on the res-8 cube (PORD 5.8 s, SCOTCH
+ *                          6.8 s, METIS 7.2 s, AMF 20 s for one iteration;
+ *                          on the teddy PORD also had the least CPU time) */
 int ed_sqp_settings(const ed_sqp_opts *so, const ed_system *sys, int max_iter, double C0,
                     ed_sqp_setting *out, int cap);
 

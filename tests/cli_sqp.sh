@@ -91,6 +91,9 @@ if "$EDBENCH" fit "$W/cube" --method sqp-ipopt --iters 200 --P 5 -o "$R" >"$W/ex
     check "exact: meta.json composition update=sqp" [ "$(jget "$R/meta.json" composition.update)" = "sqp" ]
     check "exact: meta.json records the Ipopt version" [ -n "$(jget "$R/meta.json" extra.ipopt.version)" ]
     check "exact: meta.json records hessian_approximation=exact" [ "$(jget "$R/meta.json" extra.ipopt.settings.hessian_approximation)" = "exact" ]
+    check "exact: meta.json records edbench's mu_init" [ "$(jget "$R/meta.json" extra.ipopt.settings.mu_init)" = "1e-09" ]
+    check "exact: the log prints the memory estimate" grep -q "estimated memory .* GiB" "$W/exact.log"
+    check "exact: the log prints the peak memory" grep -q "peak memory of the process .* GiB" "$W/exact.log"
     check "exact: k.txt and k.vtk" [ -s "$R/k.txt" ] && [ -s "$R/k.vtk" ]
 else
     bad "fit --method sqp-ipopt"

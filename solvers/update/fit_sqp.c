@@ -11,6 +11,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include "log.h"
@@ -307,6 +308,15 @@ int ed_sqp_apply_options(void *problem, const char *const *opts, int nopts, ed_e
     return 0;
 }
 
+/* peak resident set size of this process in bytes (0 if unknown) */
+static double peak_rss_bytes(void)
+{
+    struct rusage ru;
+    if (getrusage(RUSAGE_SELF, &ru) != 0)
+        return 0;
+    return (double)ru.ru_maxrss * 1024.0; /* Linux: kilobytes */
+}
+
 static double phys_mem_bytes(void)
 {
     long pages = sysconf(_SC_PHYS_PAGES), psize = sysconf(_SC_PAGESIZE);
@@ -403,9 +413,9 @@ int fit_sqp_run(ed_fit_run *R, const ed_sqp_opts *so_in, ed_sqp_info *info)
         ed_errf(R->err, "sqp: Ipopt refused the problem definition (CreateIpoptProblem)");
         goto done;
     }
-    ed_sqp_setting st[16];
+    ed_sqp_setting st[ED_SQP_NSETTINGS];
     double C0 = fs_objective(fs, R->k); /* x = X(k0) at entry */
-    int ns = ed_sqp_settings(so, sys, o->iters, C0, st, 16);
+    int ns = ed_sqp_settings(so, sys, o->iters, C0, st, ED_SQP_NSETTINGS);
     for (int i = 0; i < ns; i++) {
         Bool ok = st[i].type == 0   ? AddIpoptIntOption(P, (char *)st[i].name, st[i].ival)
                   : st[i].type == 1 ? AddIpoptNumOption(P, (char *)st[i].name, st[i].dval)
@@ -461,9 +471,10 @@ int fit_sqp_run(ed_fit_run *R, const ed_sqp_opts *so_in, ed_sqp_info *info)
             memcpy(fs->x[j], z + (size_t)j * p->n3, sizeof(double) * (size_t)p->n3);
     ed_log(1,
            "  sqp: Ipopt %s after %d iterations: objective %.6e, max |grad E_j| / |fext_j| "
-           "= %.3e%s",
+           "= %.3e%s; peak memory of the process %.3g GiB (estimated %.3g GiB)",
            sname, c.iters, obj, worst,
-           c.eval_failures ? " (steps into inverted tets were cut)" : "");
+           c.eval_failures ? " (steps into inverted tets were cut)" : "",
+           peak_rss_bytes() / (1 << 30), est / (1 << 30));
     rc = 0;
 done:
     if (P)
