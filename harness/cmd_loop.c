@@ -23,6 +23,8 @@ static const char *help =
     "  --heldout F       held-out fraction of the marker vertices (default 0.2)\n"
     "  --split-seed S    seed of the held-out split (default 1)\n"
     "  --alpha A         significance level of the diagnosis (default 1e-3)\n"
+    "  --confirm N       refit the N best significant candidates and keep the refit\n"
+    "                    of lowest BIC (default 3)\n"
     "  --noise S         marker noise sigma (default: declared, else estimated)\n"
     "  --force           replace DIR if it exists\n"
     "Any other option goes to every fit (e.g. --lbfgs --iters 100).\n"
@@ -146,6 +148,67 @@ static int write_report(const char *dir, const char *dataset, const char *method
     return ed_atomic_commit(&af, err);
 }
 
+typedef struct {
+    const char *dataset, *method;
+    char **fwd;
+    int nfwd;
+    char hs[32], ss[32];
+    double alpha, sigma;
+} loop_cfg;
+
+/* fit DIR with the effects model[0..n) (started from their theta), then
+ * diagnose it; r and m receive the diagnosis and the run's model. */
+static int fit_and_diagnose(const loop_cfg *c, const char *dir, const ed_effect *model, int n,
+                            ed_diag_result *r, ed_run_model *m, ed_err *err)
+{
+    char specs[ED_FX_COUNT][512];
+    char **fa = malloc(sizeof(char *) * (size_t)(c->nfwd + 16 + 2 * ED_FX_COUNT));
+    if (!fa)
+        return ed_errf(err, "out of memory");
+    int na = 0;
+    fa[na++] = "edbench"; /* cmd_fit records argv[-1..] in meta.json */
+    fa[na++] = "fit";
+    fa[na++] = (char *)c->dataset;
+    fa[na++] = "--method";
+    fa[na++] = (char *)c->method;
+    fa[na++] = "-o";
+    fa[na++] = (char *)dir;
+    fa[na++] = "--heldout";
+    fa[na++] = (char *)c->hs;
+    fa[na++] = "--split-seed";
+    fa[na++] = (char *)c->ss;
+    fa[na++] = "--force";
+    for (int i = 0; i < c->nfwd; i++)
+        fa[na++] = c->fwd[i];
+    for (int f = 0; f < n; f++) {
+        const ed_effect_info *in = ed_effect_get_info(model[f].id);
+        size_t l = (size_t)snprintf(specs[f], sizeof specs[f], "%s=", in->name);
+        for (int i = 0; i < in->np; i++)
+            l += (size_t)snprintf(specs[f] + l, sizeof specs[f] - l, "%s%.17g", i ? "," : "",
+                                  model[f].theta[i]);
+        fa[na++] = "--with-effect";
+        fa[na++] = specs[f];
+    }
+    fa[na] = NULL;
+    int frc = cmd_fit(na - 1, fa + 1);
+    free(fa);
+    if (frc)
+        return ed_errf(err, "%s: the fit failed", dir);
+    return ed_diagnose_run(dir, c->alpha, c->sigma, r, m, err);
+}
+
+static void fill_row(stage_row *row, int effect, const ed_diag_result *r, const ed_run_model *m)
+{
+    row->effect = effect;
+    for (int f = 0; f < m->nfx; f++)
+        if (m->fx[f].id == effect)
+            memcpy(row->theta, m->fx[f].theta, sizeof row->theta);
+    row->rms_fit = r->rms_fit;
+    row->rms_heldout = r->rms_heldout;
+    row->k_rel_err = m->k_rel_err;
+    snprintf(row->decision, sizeof row->decision, "%s", ed_diag_decision_text(r));
+}
+
 int cmd_loop(int argc, char **argv)
 {
     if (argc >= 2 && (strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0)) {
@@ -154,37 +217,42 @@ int cmd_loop(int argc, char **argv)
     }
     if (argc < 2 || argv[1][0] == '-')
         ed_die("loop: the dataset folder comes first (edbench loop DATASET --method M -o DIR)");
-    const char *dataset = argv[1], *method = NULL, *out = NULL;
-    int max_effects = 3, force = 0;
-    double heldout = 0.2, alpha = 1e-3, noise = -1;
+    loop_cfg c = {.dataset = argv[1], .alpha = 1e-3, .sigma = -1};
+    const char *out = NULL;
+    int max_effects = 3, force = 0, confirm = 3;
+    double heldout = 0.2;
     unsigned long seed = 1;
-    char **fwd = malloc(sizeof(char *) * (size_t)(argc + 1));
-    int nfwd = 0;
+    c.fwd = malloc(sizeof(char *) * (size_t)(argc + 1));
     ed_args a = {argc, argv, 2, "loop"};
     while (a.i < argc) {
         if (ed_arg_flag(&a, "--help") || ed_arg_flag(&a, "-h")) {
             fputs(help, stdout);
             return 0;
         }
-        if (ed_arg_str(&a, "--method", &method) || ed_arg_str(&a, "-o", &out) ||
+        if (ed_arg_str(&a, "--method", &c.method) || ed_arg_str(&a, "-o", &out) ||
             ed_arg_int(&a, "--max-effects", &max_effects, 0, ED_FX_COUNT) ||
+            ed_arg_int(&a, "--confirm", &confirm, 1, ED_FX_COUNT) ||
             ed_arg_double(&a, "--heldout", &heldout, 0.01, 0.9) ||
             ed_arg_ulong(&a, "--split-seed", &seed) ||
-            ed_arg_double(&a, "--alpha", &alpha, 1e-300, 0.5) ||
-            ed_arg_double(&a, "--noise", &noise, 1e-300, 1e300))
+            ed_arg_double(&a, "--alpha", &c.alpha, 1e-300, 0.5) ||
+            ed_arg_double(&a, "--noise", &c.sigma, 1e-300, 1e300))
             continue;
         if (ed_arg_set(&a, "--force", &force))
             continue;
-        if (strcmp(argv[a.i], "--with-effect") == 0 || strcmp(argv[a.i], "--heldout") == 0)
+        if (strcmp(argv[a.i], "--with-effect") == 0 || strcmp(argv[a.i], "-o") == 0)
             ed_die("loop: %s is chosen by the loop itself", argv[a.i]);
-        if (strcmp(argv[a.i], "-v") == 0 || strcmp(argv[a.i], "-q") == 0)
-            ed_arg_common(&a), a.i--;
-        fwd[nfwd++] = argv[a.i++];
+        if (strcmp(argv[a.i], "-v") == 0 || strcmp(argv[a.i], "-q") == 0) {
+            ed_arg_common(&a);
+            a.i--;
+        }
+        c.fwd[c.nfwd++] = argv[a.i++];
     }
-    if (!method)
+    if (!c.method)
         ed_die("loop: --method M is required (see 'edbench fit --help')");
     if (!out)
         ed_die("loop: -o DIR is required");
+    snprintf(c.hs, sizeof c.hs, "%.6g", heldout);
+    snprintf(c.ss, sizeof c.ss, "%lu", seed);
     ed_err err = {{0}};
     if (ed_path_in_use(out) && !force)
         ed_die("loop: %s already exists and is not empty (use --force to replace it)", out);
@@ -195,86 +263,108 @@ int cmd_loop(int argc, char **argv)
 
     stage_row st[ED_FX_COUNT + 1];
     memset(st, 0, sizeof st);
-    ed_effect model[ED_FX_COUNT];
-    int nmodel = 0, rc = 1;
-    double sigma = noise;
-    char hs[32], ss[32], stage_dir[4200], specs[ED_FX_COUNT][512];
-    snprintf(hs, sizeof hs, "%.6g", heldout);
-    snprintf(ss, sizeof ss, "%lu", seed);
-    int ns = 0;
-    for (int s = 0; s <= max_effects; s++) {
-        snprintf(stage_dir, sizeof stage_dir, "%s/stage%d", out, s);
-        /* the fit of this stage: the effects chosen so far, each started
-         * from its last estimate */
-        char **fa = malloc(sizeof(char *) * (size_t)(nfwd + 16 + 2 * ED_FX_COUNT));
-        int n = 0;
-        fa[n++] = "fit";
-        fa[n++] = (char *)dataset;
-        fa[n++] = "--method";
-        fa[n++] = (char *)method;
-        fa[n++] = "-o";
-        fa[n++] = stage_dir;
-        fa[n++] = "--heldout";
-        fa[n++] = hs;
-        fa[n++] = "--split-seed";
-        fa[n++] = ss;
-        for (int i = 0; i < nfwd; i++)
-            fa[n++] = fwd[i];
-        for (int f = 0; f < nmodel; f++) {
-            const ed_effect_info *in = ed_effect_get_info(model[f].id);
-            size_t l = (size_t)snprintf(specs[f], sizeof specs[f], "%s=", in->name);
-            for (int i = 0; i < in->np; i++)
-                l += (size_t)snprintf(specs[f] + l, sizeof specs[f] - l, "%s%.17g", i ? "," : "",
-                                      model[f].theta[i]);
-            fa[n++] = "--with-effect";
-            fa[n++] = specs[f];
-        }
-        fa[n] = NULL;
-        ed_log(1, "loop: stage %d: fit%s", s, nmodel ? " with effects" : " (declared model)");
-        int frc = cmd_fit(n, fa);
-        free(fa);
-        if (frc) {
-            fprintf(stderr, "edbench: loop: stage %d: the fit failed\n", s);
-            goto done;
-        }
-        ed_diag_result r;
-        ed_run_model m;
-        if (ed_diagnose_run(stage_dir, alpha, sigma, &r, &m, &err)) {
-            fprintf(stderr, "edbench: loop: stage %d: diagnose: %s\n", s, err.msg);
-            goto done;
-        }
-        if (s == 0)
-            sigma = r.noise;
-        stage_row *row = &st[ns++];
-        row->effect = s ? model[nmodel - 1].id : -1;
-        for (int f = 0; f < m.nfx; f++)
-            if (s && m.fx[f].id == row->effect)
-                memcpy(row->theta, m.fx[f].theta, sizeof row->theta);
-        for (int f = 0; f < m.nfx; f++)
-            for (int g = 0; g < nmodel; g++)
-                if (model[g].id == m.fx[f].id)
-                    memcpy(model[g].theta, m.fx[f].theta, sizeof model[g].theta);
-        row->rms_fit = r.rms_fit;
-        row->rms_heldout = r.rms_heldout;
-        row->k_rel_err = m.k_rel_err;
-        snprintf(row->decision, sizeof row->decision, "%s", ed_diag_decision_text(&r));
-        ed_log(1, "loop: stage %d: RMS fit %.4g, held out %.4g (noise %.4g); diagnosis: %s", s,
-               r.rms_fit, r.rms_heldout, sigma, row->decision);
-        int next = r.decision == ED_DIAG_CHOSEN ? r.cand[r.chosen].id : -1;
-        if (next >= 0) {
+    ed_effect model[ED_FX_COUNT + 1];
+    memset(model, 0, sizeof model);
+    int nmodel = 0, rc = 1, ns = 0;
+    char dir[4200], alt[4300];
+    ed_diag_result r;
+    ed_run_model m;
+    snprintf(dir, sizeof dir, "%s/stage0", out);
+    ed_log(1, "loop: stage 0: fit of the declared model");
+    if (fit_and_diagnose(&c, dir, model, 0, &r, &m, &err))
+        goto fail;
+    c.sigma = r.noise;
+    fill_row(&st[ns++], -1, &r, &m);
+    if (write_loop_json(out, st, ns, c.sigma, &err))
+        goto fail_free;
+    while (nmodel < max_effects && r.decision == ED_DIAG_CHOSEN) {
+        /* the significant candidates, best linearised BIC gain first; each is
+         * refitted, and the refit of lowest BIC (misfit / sigma^2 + p ln N)
+         * becomes the next stage: the linearisation cannot tell apart
+         * effects whose signatures the unfinished k fit blurs */
+        int order[ED_FX_COUNT], nc = 0;
+        for (int i = 0; i < r.ncand; i++)
+            if (r.cand[i].significant)
+                order[nc++] = i;
+        for (int i = 1; i < nc; i++)
+            for (int j = i; j > 0 && r.cand[order[j]].bic_gain > r.cand[order[j - 1]].bic_gain;
+                 j--) {
+                int t = order[j];
+                order[j] = order[j - 1];
+                order[j - 1] = t;
+            }
+        if (nc > confirm)
+            nc = confirm;
+        int best = -1;
+        double best_bic = INFINITY, N = 3.0 * r.nfit;
+        ed_diag_result br;
+        ed_run_model bm;
+        memset(&br, 0, sizeof br);
+        memset(&bm, 0, sizeof bm);
+        snprintf(dir, sizeof dir, "%s/stage%d", out, ns);
+        for (int i = 0; i < nc; i++) {
+            const ed_diag_candidate *cd = &r.cand[order[i]];
+            const char *name = ed_effect_get_info(cd->id)->name;
             memset(&model[nmodel], 0, sizeof model[nmodel]);
-            model[nmodel].id = next;
-            memcpy(model[nmodel].theta, r.cand[r.chosen].theta, sizeof model[nmodel].theta);
+            model[nmodel].id = cd->id;
+            memcpy(model[nmodel].theta, cd->theta, sizeof model[nmodel].theta);
+            snprintf(alt, sizeof alt, "%s/stage%d-%s", out, ns, name);
+            ed_log(1, "loop: stage %d: refit with %s (candidate %d of %d)", ns, name, i + 1, nc);
+            ed_diag_result tr;
+            ed_run_model tm;
+            if (fit_and_diagnose(&c, alt, model, nmodel + 1, &tr, &tm, &err))
+                goto fail_free;
+            int p = 0;
+            for (int f = 0; f < tm.nfx; f++)
+                p += ed_effect_get_info(tm.fx[f].id)->np;
+            double bic = tr.rms_fit * tr.rms_fit * N / (c.sigma * c.sigma) + p * log(N);
+            ed_log(1, "loop: stage %d: %s: RMS fit %.4g, held out %.4g, BIC %.6g", ns, name,
+                   tr.rms_fit, tr.rms_heldout, bic);
+            if (bic < best_bic) {
+                if (best >= 0) {
+                    ed_diag_free(&br);
+                    ed_run_model_free(&bm);
+                }
+                best_bic = bic;
+                best = order[i];
+                br = tr;
+                bm = tm;
+            } else {
+                ed_diag_free(&tr);
+                ed_run_model_free(&tm);
+            }
+        }
+        int id = r.cand[best].id;
+        snprintf(alt, sizeof alt, "%s/stage%d-%s", out, ns, ed_effect_get_info(id)->name);
+        if (rename(alt, dir) != 0) {
+            ed_errf(&err, "cannot rename %s to %s", alt, dir);
+            ed_diag_free(&br);
+            ed_run_model_free(&bm);
+            goto fail_free;
         }
         ed_diag_free(&r);
         ed_run_model_free(&m);
-        if (write_loop_json(out, st, ns, sigma, &err))
-            goto fail;
-        if (next < 0 || nmodel == max_effects)
-            break;
+        r = br;
+        m = bm;
+        memset(&model[nmodel], 0, sizeof model[nmodel]);
+        model[nmodel].id = id;
+        for (int f = 0; f < m.nfx; f++)
+            for (int g = 0; g <= nmodel; g++)
+                if (model[g].id == m.fx[f].id)
+                    memcpy(model[g].theta, m.fx[f].theta, sizeof model[g].theta);
         nmodel++;
+        fill_row(&st[ns++], id, &r, &m);
+        ed_log(1,
+               "loop: stage %d: %s added; RMS fit %.4g, held out %.4g (noise %.4g); "
+               "diagnosis: %s",
+               ns - 1, ed_effect_get_info(id)->name, r.rms_fit, r.rms_heldout, c.sigma,
+               st[ns - 1].decision);
+        if (write_loop_json(out, st, ns, c.sigma, &err))
+            goto fail_free;
     }
-    if (write_report(out, dataset, method, st, ns, sigma, &err))
+    ed_diag_free(&r);
+    ed_run_model_free(&m);
+    if (write_report(out, c.dataset, c.method, st, ns, c.sigma, &err))
         goto fail;
     for (int s = 0; s < ns; s++) {
         char th[256];
@@ -285,9 +375,12 @@ int cmd_loop(int argc, char **argv)
     }
     rc = 0;
     goto done;
+fail_free:
+    ed_diag_free(&r);
+    ed_run_model_free(&m);
 fail:
     fprintf(stderr, "edbench: loop: %s\n", err.msg);
 done:
-    free(fwd);
+    free(c.fwd);
     return rc;
 }

@@ -240,6 +240,77 @@ int ed_fx_sensitivity(const ed_dataset *declared, ed_effect *fx, int nfx, int e,
     return rc;
 }
 
+int ed_fx_theta_gradient(const ed_dataset *declared, ed_effect *fx, int nfx, const double *k,
+                         const ed_eval_exact *ev, double *g, ed_err *err)
+{
+    const ed_system *sys = ev->sys;
+    int J = sys->nsamples, n = sys->n, nf = 0, o = 0;
+    for (int j = 0; j < J; j++)
+        nf += declared->samples[j].nmarker;
+    double c[3];
+    ed_mesh_centroid(&declared->mesh, c);
+    double *gp = malloc(sizeof(double) * (size_t)n * 2), *gm = gp ? gp + n : NULL;
+    double *r = malloc(sizeof(double) * 3 * (size_t)(nf + 1) * 3);
+    if (!gp || !r) {
+        free(gp);
+        free(r);
+        return ed_errf(err, "out of memory for the effect gradient");
+    }
+    double *rp = r + 3 * (nf + 1), *rm = rp + 3 * (nf + 1);
+    ed_fx_residual(fx, nfx, c, declared->samples, J, ev->x, r);
+    int rc = 0;
+    for (int e = 0; e < nfx && !rc; e++) {
+        int np = ed_effect_get_info(fx[e].id)->np;
+        for (int i = 0; i < np && !rc; i++, o++) {
+            double t0 = fx[e].theta[i], h = ed_fx_fd_step(declared, fx[e].id, i, fx[e].theta);
+            double tp = t0 + h, tm = t0 - h;
+            if ((fx[e].id == ED_FX_PATCH || fx[e].id == ED_FX_MOONEY) && tm < 0)
+                tm = t0; /* both live in [0, ...): a forward difference */
+            double gsum = 0;
+            ed_dataset mp, mm;
+            ed_system sp, sm;
+            fx[e].theta[i] = tp;
+            int a = ed_fx_model_dataset(declared, fx, nfx, &mp, err);
+            fx[e].theta[i] = tm;
+            int b = a ? -1 : ed_fx_model_dataset(declared, fx, nfx, &mm, err);
+            fx[e].theta[i] = t0;
+            if (a || b) {
+                if (!a)
+                    ed_dataset_free(&mp);
+                rc = -1;
+                break;
+            }
+            if (ed_system_init(&sp, &mp, 0, err) || ed_system_init(&sm, &mm, 0, err)) {
+                ed_dataset_free(&mp);
+                ed_dataset_free(&mm);
+                rc = -1;
+                break;
+            }
+            for (int j = 0; j < J; j++) {
+                ed_system_energy(&sp, j, k, ev->x[j], gp);
+                ed_system_energy(&sm, j, k, ev->x[j], gm);
+                for (int l = 0; l < n; l++)
+                    gsum -= ev->lam[j][l] * (gp[l] - gm[l]);
+            }
+            fx[e].theta[i] = tp;
+            ed_fx_residual(fx, nfx, c, declared->samples, J, ev->x, rp);
+            fx[e].theta[i] = tm;
+            ed_fx_residual(fx, nfx, c, declared->samples, J, ev->x, rm);
+            fx[e].theta[i] = t0;
+            for (int l = 0; l < 3 * nf; l++)
+                gsum += r[l] * (rp[l] - rm[l]);
+            g[o] = gsum / (tp - tm);
+            ed_system_free(&sp);
+            ed_system_free(&sm);
+            ed_dataset_free(&mp);
+            ed_dataset_free(&mm);
+        }
+    }
+    free(gp);
+    free(r);
+    return rc;
+}
+
 double ed_fx_lsq(double *const *J, int p, const double *r, int n, double *d)
 {
     /* normal equations with a tiny relative ridge, by Cholesky (p is small) */

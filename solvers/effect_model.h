@@ -41,6 +41,13 @@ int ed_fx_sensitivity(const ed_dataset *declared, ed_effect *fx, int nfx, int e,
                       ed_eval_exact *ev, const ed_sample *heldout, double **Jfit, double **Jho,
                       int *square, ed_err *err);
 
+/* The adjoint gradient of the misfit 1/2 |r|^2 in the parameters of all
+ * effects (g: sum of np values, effect after effect), at the states and
+ * adjoints of ev (ed_eval_exact_run with a gradient; lam = H^-1 S^T r):
+ * dC/dtheta = -lam . d(grad_x E)/dtheta + r . dr/dtheta|_x. */
+int ed_fx_theta_gradient(const ed_dataset *declared, ed_effect *fx, int nfx, const double *k,
+                         const ed_eval_exact *ev, double *g, ed_err *err);
+
 /* Least squares for the parameter change: min |r + J d|^2 over d (p <= 24
  * columns of length n, J[i]); returns the reduction |r|^2 - |r + J d|^2. */
 double ed_fx_lsq(double *const *J, int p, const double *r, int n, double *d);
