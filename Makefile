@@ -6,7 +6,7 @@ ASAN_BUILD ?= build-asan
 JOBS ?= $(shell nproc)
 CMAKE_ARGS ?=
 
-.PHONY: all deps configure build test test-asan bench bench-gpu clean format
+.PHONY: all deps configure build test test-asan bench bench-gpu bench-variants clean format
 
 all: build
 
@@ -37,6 +37,11 @@ bench: build
 
 bench-gpu: build
 	bash scripts/bench_gpu.sh $(BUILD)/edbench
+
+# Descent variants (exact/inexact twins, eta, dual step, gamma), one thread,
+# BENCH_VARIANTS_TIME seconds per fit (default 60), into results/bench-variants/.
+bench-variants: build
+	bash scripts/bench_variants.sh $(BUILD)/edbench
 
 .PHONY: bench-sqp
 bench-sqp: build
