@@ -47,6 +47,12 @@ bench-variants: build
 bench-sqp: build
 	bash scripts/bench_sqp.sh $(BUILD)/edbench
 
+# The discrepancy loop's acceptance matrix (every effect on a small teddy,
+# then clean data for 5 seeds), into results/effects/table.md.
+.PHONY: check-effects
+check-effects: build
+	bash scripts/check_effects.sh $(BUILD)/edbench
+
 format:
 	clang-format -i $$(git ls-files '*.c' '*.h' '*.cu' '*.cuh')
 

@@ -197,6 +197,19 @@ static int fit_and_diagnose(const loop_cfg *c, const char *dir, const ed_effect 
     return ed_diagnose_run(dir, c->alpha, c->sigma, r, m, err);
 }
 
+/* A linearised estimate can leave an effect's physical range: start the
+ * refit inside it. */
+static void clamp_start(ed_effect *e)
+{
+    double *t = e->theta;
+    if (e->id == ED_FX_MOONEY)
+        t[0] = t[0] < 0 ? 0.05 : t[0] > 0.9 ? 0.9 : t[0];
+    else if (e->id == ED_FX_COMPLIANCE && !(t[0] > 0.1))
+        t[0] = 1;
+    else if (e->id == ED_FX_PATCH && !(t[0] >= 0))
+        t[0] = 0;
+}
+
 static void fill_row(stage_row *row, int effect, const ed_diag_result *r, const ed_run_model *m)
 {
     row->effect = effect;
@@ -308,12 +321,18 @@ int cmd_loop(int argc, char **argv)
             memset(&model[nmodel], 0, sizeof model[nmodel]);
             model[nmodel].id = cd->id;
             memcpy(model[nmodel].theta, cd->theta, sizeof model[nmodel].theta);
+            clamp_start(&model[nmodel]);
             snprintf(alt, sizeof alt, "%s/stage%d-%s", out, ns, name);
             ed_log(1, "loop: stage %d: refit with %s (candidate %d of %d)", ns, name, i + 1, nc);
             ed_diag_result tr;
             ed_run_model tm;
-            if (fit_and_diagnose(&c, alt, model, nmodel + 1, &tr, &tm, &err))
-                goto fail_free;
+            if (fit_and_diagnose(&c, alt, model, nmodel + 1, &tr, &tm, &err)) {
+                /* a candidate whose model cannot be solved is dropped */
+                fprintf(stderr, "edbench: loop: stage %d: refit with %s failed (%s); skipped\n", ns,
+                        name, err.msg);
+                ed_rm_rf(alt);
+                continue;
+            }
             int p = 0;
             for (int f = 0; f < tm.nfx; f++)
                 p += ed_effect_get_info(tm.fx[f].id)->np;
@@ -333,6 +352,10 @@ int cmd_loop(int argc, char **argv)
                 ed_diag_free(&tr);
                 ed_run_model_free(&tm);
             }
+        }
+        if (best < 0) {
+            ed_log(1, "loop: stage %d: no candidate could be refitted; stopping", ns);
+            break;
         }
         int id = r.cand[best].id;
         snprintf(alt, sizeof alt, "%s/stage%d-%s", out, ns, ed_effect_get_info(id)->name);

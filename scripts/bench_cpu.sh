@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The `make bench` main job (CPU): a reduced teddy, four descent methods with
+# The `make bench` main job (CPU): a reduced teddy, four descent methods and
+# SQP (sqp-ipopt, which fits this size in memory: about 1 GiB) with
 # the same wall-clock budget each, a convergence plot and a table.
 #
 #   bash scripts/bench_cpu.sh PATH/TO/edbench
@@ -105,6 +106,7 @@ METHODS=(
     "type1-inexact|--method type1-inexact"
     "type2-inexact|--method type2-inexact"
     "type3-inexact|--method type3-inexact"
+    "sqp-ipopt|--method sqp-ipopt"
 )
 i=0
 for m in "${METHODS[@]}"; do

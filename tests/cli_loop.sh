@@ -15,10 +15,13 @@ T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
 DATA="teddy --tets 1000 --samples 3"
 FIT="--method type1-exact --lbfgs --iters 400"
+LOOP="--confirm 2"
 
 "$ED" generate $DATA --noise 1e-4 --effect frame -o "$T/fr" -q || exit 1
-"$ED" loop "$T/fr" $FIT -o "$T/lf" -q >"$T/lf.log" 2>&1
-ok test $? -eq 0
+"$ED" loop "$T/fr" $FIT $LOOP -o "$T/lf" -q >"$T/lf.log" 2>&1
+rc=$?
+[ $rc -eq 0 ] || cat "$T/lf.log"
+ok test $rc -eq 0
 ok python3 "$HERE/scripts/effects_score.py" "$T/lf" "$T/fr"
 ok python3 - "$T/lf" <<'PY'
 import json, os, sys
