@@ -25,23 +25,10 @@
 # at that granularity.
 set -euo pipefail
 
-die() {
-    echo "bench: error: $*" >&2
-    exit 1
-}
-step() { echo "bench: [$(date +%H:%M:%S)] $*"; }
+BENCH_NAME=bench
+# shellcheck source=scripts/bench_common.sh
+source "$(dirname "${BASH_SOURCE[0]}")/bench_common.sh" "$@"
 
-[ $# -eq 1 ] || die "usage: bash scripts/bench_cpu.sh PATH/TO/edbench"
-EDBENCH=$1
-[ -x "$EDBENCH" ] || die "$EDBENCH: not an executable (build first: make build)"
-case $EDBENCH in
-/*) ;;
-*) EDBENCH=$(cd "$(dirname "$EDBENCH")" && pwd)/$(basename "$EDBENCH") ;;
-esac
-command -v python3 >/dev/null || die "python3 is needed to read the run files"
-
-ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-cd "$ROOT"
 BUDGET=${BENCH_BUDGET:-150}
 OUT=${BENCH_OUT:-results/bench-cpu}
 DATA=$OUT/data

@@ -25,25 +25,12 @@
 # descent methods have obj_exact wherever they evaluate it exactly).
 set -euo pipefail
 
-die() {
-    echo "bench-sqp: error: $*" >&2
-    exit 1
-}
-step() { echo "bench-sqp: [$(date +%H:%M:%S)] $*"; }
-
-[ $# -eq 1 ] || die "usage: bash scripts/bench_sqp.sh PATH/TO/edbench"
-EDBENCH=$1
-[ -x "$EDBENCH" ] || die "$EDBENCH: not an executable (build first: make build)"
-case $EDBENCH in
-/*) ;;
-*) EDBENCH=$(cd "$(dirname "$EDBENCH")" && pwd)/$(basename "$EDBENCH") ;;
-esac
-command -v python3 >/dev/null || die "python3 is needed to read the run files"
+BENCH_NAME=bench-sqp
+# shellcheck source=scripts/bench_common.sh
+source "$(dirname "${BASH_SOURCE[0]}")/bench_common.sh" "$@"
 [ -x /usr/bin/time ] || die "/usr/bin/time is missing (Debian package 'time': bash scripts/deps.sh)"
 "$EDBENCH" fit --help 2>/dev/null | grep -q sqp-ipopt || die "this edbench has no sqp-ipopt method"
 
-ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-cd "$ROOT"
 BUDGET=${BENCH_SQP_BUDGET:-900}
 TARGET=${BENCH_SQP_TARGET:-}
 TETS=${BENCH_SQP_TETS:-8000}

@@ -28,23 +28,10 @@
 #   table.md, table.csv   one row per run (see the notes at the end of table.md)
 set -euo pipefail
 
-die() {
-    echo "bench-variants: error: $*" >&2
-    exit 1
-}
-step() { echo "bench-variants: [$(date +%H:%M:%S)] $*"; }
+BENCH_NAME=bench-variants
+# shellcheck source=scripts/bench_common.sh
+source "$(dirname "${BASH_SOURCE[0]}")/bench_common.sh" "$@"
 
-[ $# -eq 1 ] || die "usage: bash scripts/bench_variants.sh PATH/TO/edbench"
-EDBENCH=$1
-[ -x "$EDBENCH" ] || die "$EDBENCH: not an executable (build first: make build)"
-case $EDBENCH in
-/*) ;;
-*) EDBENCH=$(cd "$(dirname "$EDBENCH")" && pwd)/$(basename "$EDBENCH") ;;
-esac
-command -v python3 >/dev/null || die "python3 is needed to read the run files"
-
-ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-cd "$ROOT"
 BUDGET=${BENCH_VARIANTS_TIME:-60}
 OUT=${BENCH_VARIANTS_OUT:-results/bench-variants}
 DATA=$OUT/data
