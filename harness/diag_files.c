@@ -67,7 +67,8 @@ int ed_run_model_load(const char *run, ed_run_model *m, ed_err *err)
     if (ed_marker_split(&m->ds, m->heldout_fraction, m->split_seed, &m->heldout, err))
         goto out;
     for (int f = 0; f < m->nfx; f++)
-        if (m->fx[f].id == ED_FX_SAG && ed_effect_prepare_sag(&m->fx[f], &m->ds, m->k, err))
+        if (m->fx[f].id == ED_FX_SAG &&
+            ed_effect_prepare_sag_secant(&m->fx[f], &m->ds, m->k, m->fx[f].theta[0], err))
             goto out;
     json_t *sum;
     snprintf(path, sizeof path, "%s/summary.json", run);

@@ -88,6 +88,13 @@ void ed_mesh_centroid(const ed_mesh *m, double *c);
  * direction (the declared gravity's if any, else -z), held by the springs
  * of sample 0. Sets fx->sag_U. */
 int ed_effect_prepare_sag(ed_effect *fx, const ed_dataset *declared, const double *k, ed_err *err);
+/* The same, made exact at theta0 > 0: U = (X - X_r) / theta0 with X_r
+ * the rest shape whose exact sag at theta0 (ed_effect_sag_capture) is the
+ * dataset's shape, found by fixed-point iterations from the linear guess.
+ * The model's rest shape X - theta U is then exact at theta0 and first
+ * order around it. theta0 <= 0: the linear field. */
+int ed_effect_prepare_sag_secant(ed_effect *fx, const ed_dataset *declared, const double *k,
+                                 double theta0, ed_err *err);
 /* The sag direction (unit). */
 void ed_sag_direction(const ed_dataset *ds, double *d);
 

@@ -167,3 +167,54 @@ done:
     free(x);
     return rc;
 }
+
+int ed_effect_prepare_sag_secant(ed_effect *fx, const ed_dataset *declared, const double *k,
+                                 double theta0, ed_err *err)
+{
+    if (ed_effect_prepare_sag(fx, declared, k, err))
+        return -1;
+    if (!(theta0 > 0))
+        return 0;
+    size_t n = 3 * (size_t)declared->mesh.nv;
+    const double *Xc = declared->mesh.X;
+    double *Xr = malloc(sizeof(double) * n);
+    if (!Xr)
+        return ed_errf(err, "out of memory for the sag field");
+    double un = 0;
+    for (size_t i = 0; i < n; i++) {
+        Xr[i] = Xc[i] - theta0 * fx->sag_U[i];
+        un += theta0 * theta0 * fx->sag_U[i] * fx->sag_U[i];
+    }
+    /* the rest shape whose exact sag at theta0 is the captured shape:
+     * X_r <- X_r + (X_c - capture(X_r)), from the linear guess */
+    int rc = 0;
+    for (int it = 0; it < 40; it++) {
+        ed_dataset c;
+        if (ed_dataset_clone(declared, &c, err)) {
+            rc = -1;
+            break;
+        }
+        memcpy(c.mesh.X, Xr, sizeof(double) * n);
+        int nflip = 0;
+        rc = ed_mesh_prepare(&c.mesh, "effect sag (rest shape)", &nflip, err);
+        if (!rc && nflip)
+            rc = ed_errf(err, "effect sag: the rest shape at %g inverts %d tets", theta0, nflip);
+        if (!rc)
+            rc = ed_effect_sag_capture(&c, k, theta0, err);
+        double dn = 0;
+        if (!rc)
+            for (size_t i = 0; i < n; i++) {
+                double d = Xc[i] - c.mesh.X[i];
+                Xr[i] += d;
+                dn += d * d;
+            }
+        ed_dataset_free(&c);
+        if (rc || dn <= 1e-22 * un)
+            break;
+    }
+    if (!rc)
+        for (size_t i = 0; i < n; i++)
+            fx->sag_U[i] = (Xc[i] - Xr[i]) / theta0;
+    free(Xr);
+    return rc;
+}

@@ -400,7 +400,8 @@ int ed_fit_with_effects(const ed_dataset *declared, ed_effect *fx, int nfx, cons
         return ed_errf(err, "too many effect parameters (%d; at most 24)", P);
     if (o->update == ED_UPD_LBFGS && o->forward == ED_FWD_NEWTON && o->exact) {
         for (int f = 0; f < nfx; f++)
-            if (fx[f].id == ED_FX_SAG && ed_effect_prepare_sag(&fx[f], declared, k, err))
+            if (fx[f].id == ED_FX_SAG &&
+                ed_effect_prepare_sag_secant(&fx[f], declared, k, fx[f].theta[0], err))
                 return -1;
         ed_log(1, "effects: joint L-BFGS over k and %d effect parameters (exact solves)", P);
         return joint_lbfgs(declared, fx, nfx, o, k, k_true, cb, res, err);
@@ -414,7 +415,7 @@ int ed_fit_with_effects(const ed_dataset *declared, ed_effect *fx, int nfx, cons
         for (int f = 0; f < nfx; f++)
             if (fx[f].id == ED_FX_SAG) {
                 ed_effect_free(&fx[f]);
-                if (ed_effect_prepare_sag(&fx[f], declared, k, err))
+                if (ed_effect_prepare_sag_secant(&fx[f], declared, k, fx[f].theta[0], err))
                     return -1;
             }
         char th[512];

@@ -537,6 +537,24 @@ static void test_sag(void)
     CHECK(err[0] < 0.1 * disp[0], "not first order: error %g of %g", err[0], disp[0]);
     CHECK(err[0] / err[1] > 3.5 && err[0] / err[1] < 4.5, "error ratio %g (expected ~4)",
           err[0] / err[1]);
+    /* the secant field is exact at its theta0: the capture is undone to the
+     * accuracy of the exact sag solves, far below the first-order error */
+    {
+        ed_dataset cap, rec;
+        ed_dataset_clone(&cube, &cap, &e);
+        CHECK(ed_effect_sag_capture(&cap, k_true, th[0], &e) == 0, "capture: %s", e.msg);
+        ed_effect s = {.id = ED_FX_SAG, .theta = {th[0]}};
+        CHECK(ed_effect_prepare_sag_secant(&s, &cap, k_true, th[0], &e) == 0, "secant: %s", e.msg);
+        CHECK(ed_effects_apply(&cap, &s, 1, &rec, &e) == 0, "apply: %s", e.msg);
+        double es = maxdiff(rec.mesh.X, cube.mesh.X, cube.mesh.nv);
+        printf("sag: secant field at theta0 undoes the capture to %.3g (first order: %.3g)\n", es,
+               err[0]);
+        CHECK(es < 1e-5 * disp[0] && es < 1e-2 * err[0], "secant error %g (first order %g)", es,
+              err[0]);
+        ed_effect_free(&s);
+        ed_dataset_free(&cap);
+        ed_dataset_free(&rec);
+    }
     /* with declared gravity: its direction, and its magnitude as the default */
     ed_dataset gd;
     ed_dataset_clone(&cube, &gd, &e);
