@@ -399,12 +399,41 @@ int ed_fit_with_effects(const ed_dataset *declared, ed_effect *fx, int nfx, cons
     if (P > 24)
         return ed_errf(err, "too many effect parameters (%d; at most 24)", P);
     if (o->update == ED_UPD_LBFGS && o->forward == ED_FWD_NEWTON && o->exact) {
+        /* the sag field depends on k and theta: with sag, three passes, each
+         * with the field recomputed at the current point and a third of the
+         * budget */
+        int has_sag = 0;
         for (int f = 0; f < nfx; f++)
-            if (fx[f].id == ED_FX_SAG &&
-                ed_effect_prepare_sag_secant(&fx[f], declared, k, fx[f].theta[0], err))
+            has_sag |= fx[f].id == ED_FX_SAG;
+        int passes = has_sag ? 3 : 1;
+        ed_fit_opts op = *o;
+        if (passes > 1)
+            op.iters = o->iters / passes > 50 ? o->iters / passes : 50;
+        round_rows jr = {cb, 0, 0, 0, 0, 0};
+        ed_fit_callbacks jcb = {&jr, on_round_row};
+        ed_fit_result first;
+        memset(&first, 0, sizeof first);
+        for (int pass = 0; pass < passes; pass++) {
+            for (int f = 0; f < nfx; f++)
+                if (fx[f].id == ED_FX_SAG) {
+                    ed_effect_free(&fx[f]);
+                    if (ed_effect_prepare_sag_secant(&fx[f], declared, k, fx[f].theta[0], err))
+                        return -1;
+                }
+            ed_log(1, "effects: joint L-BFGS over k and %d effect parameters (exact solves)%s", P,
+                   passes > 1 ? ", sag field recomputed" : "");
+            jr.round = pass;
+            if (joint_lbfgs(declared, fx, nfx, &op, k, k_true, &jcb, res, err))
                 return -1;
-        ed_log(1, "effects: joint L-BFGS over k and %d effect parameters (exact solves)", P);
-        return joint_lbfgs(declared, fx, nfx, o, k, k_true, cb, res, err);
+            jr.iter_offset = jr.last_iter + 1;
+            jr.time_offset = jr.last_time;
+            if (pass == 0)
+                first = *res;
+        }
+        res->obj_exact_initial = first.obj_exact_initial;
+        res->k_rel_err_initial = first.k_rel_err_initial;
+        res->iters = jr.last_iter;
+        return 0;
     }
     round_rows rr = {cb, 0, 0, 0, 0, 0};
     ed_fit_callbacks rcb = {&rr, on_round_row};
