@@ -5,14 +5,14 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include "atomic_file.h"
 #include "cli.h"
 #include "diag_files.h"
 #include "fsutil.h"
+#include "gnuplot_run.h"
 #include "log.h"
+#include "run_files.h"
 
 static const char *help =
     "usage: edbench loop DATASET --method M -o DIR [options] [fit options]\n"
@@ -38,11 +38,6 @@ typedef struct {
     char decision[96];
 } stage_row;
 
-static json_t *jnum(double v)
-{
-    return isfinite(v) ? json_real(v) : json_null();
-}
-
 static int write_loop_json(const char *dir, const stage_row *st, int ns, double noise, ed_err *err)
 {
     json_t *root = json_object(), *sa = json_array(), *ch = json_array();
@@ -50,15 +45,15 @@ static int write_loop_json(const char *dir, const stage_row *st, int ns, double 
         json_t *o = json_object(), *th = json_array();
         if (st[s].effect >= 0)
             for (int i = 0; i < ed_effect_get_info(st[s].effect)->np; i++)
-                json_array_append_new(th, jnum(st[s].theta[i]));
+                json_array_append_new(th, ed_json_num(st[s].theta[i]));
         json_object_set_new(o, "stage", json_integer(s));
         json_object_set_new(o, "effect",
                             st[s].effect >= 0 ? json_string(ed_effect_get_info(st[s].effect)->name)
                                               : json_null());
         json_object_set_new(o, "theta", th);
-        json_object_set_new(o, "rms_fit", jnum(st[s].rms_fit));
-        json_object_set_new(o, "rms_heldout", jnum(st[s].rms_heldout));
-        json_object_set_new(o, "k_rel_err", jnum(st[s].k_rel_err));
+        json_object_set_new(o, "rms_fit", ed_json_num(st[s].rms_fit));
+        json_object_set_new(o, "rms_heldout", ed_json_num(st[s].rms_heldout));
+        json_object_set_new(o, "k_rel_err", ed_json_num(st[s].k_rel_err));
         json_object_set_new(o, "decision", json_string(st[s].decision));
         json_array_append_new(sa, o);
         if (st[s].effect >= 0)
@@ -66,7 +61,7 @@ static int write_loop_json(const char *dir, const stage_row *st, int ns, double 
     }
     json_object_set_new(root, "stages", sa);
     json_object_set_new(root, "chosen", ch);
-    json_object_set_new(root, "noise", jnum(noise));
+    json_object_set_new(root, "noise", ed_json_num(noise));
     char path[4200];
     snprintf(path, sizeof path, "%s/loop.json", dir);
     ed_atomic_file af;
@@ -120,14 +115,7 @@ static int write_report(const char *dir, const char *dataset, const char *method
                "'' using 3 title 'held-out markers' lc rgb '#D55E00', "
                "'' using 0:4 with lines lw 2 lc rgb 'black' title 'noise'\n");
     fclose(f);
-    pid_t pid = fork();
-    if (pid == 0) {
-        if (chdir(dir) == 0)
-            execlp("gnuplot", "gnuplot", "loop.gp", (char *)NULL);
-        _exit(127);
-    }
-    int stt = 0;
-    if (pid < 0 || waitpid(pid, &stt, 0) < 0 || !WIFEXITED(stt) || WEXITSTATUS(stt))
+    if (ed_gnuplot_script(dir, "loop.gp") != 0)
         ed_log(1, "loop: gnuplot did not draw %s/loop.png (loop.gp and loop.dat are there)", dir);
     snprintf(path, sizeof path, "%s/report.md", dir);
     ed_atomic_file af;

@@ -27,8 +27,10 @@
 #include "cli.h"
 #include "err.h"
 #include "fsutil.h"
+#include "gnuplot_run.h"
 #include "log.h"
 #include "methods.h"
+#include "run_files.h"
 
 #ifndef EDBENCH_GNUPLOT
 #define EDBENCH_GNUPLOT ""
@@ -359,24 +361,6 @@ static void choose_markers(plot_run *r)
 
 /* ---- summary.json / meta.json ----------------------------------------- */
 
-/* Loads path if it exists. Returns 1 with *out set, 0 if absent, -1 if malformed. */
-static int load_json(const char *path, json_t **out, ed_err *err)
-{
-    *out = NULL;
-    if (access(path, F_OK) != 0)
-        return 0;
-    json_error_t je;
-    json_t *j = json_load_file(path, 0, &je);
-    if (!j)
-        return ed_errf(err, "%s:%d: %s", path, je.line > 0 ? je.line : 1, je.text);
-    if (!json_is_object(j)) {
-        json_decref(j);
-        return ed_errf(err, "%s:1: expected a JSON object", path);
-    }
-    *out = j;
-    return 1;
-}
-
 static int read_run(const char *dir, plot_run *r, ed_err *err)
 {
     char path[PATHMAX + 32];
@@ -397,10 +381,10 @@ static int read_run(const char *dir, plot_run *r, ed_err *err)
 
     json_t *sum, *meta;
     snprintf(path, sizeof path, "%s/summary.json", dir);
-    if (load_json(path, &sum, err) < 0)
+    if (ed_json_load_object(path, &sum, err) < 0)
         return -1;
     snprintf(path, sizeof path, "%s/meta.json", dir);
-    if (load_json(path, &meta, err) < 0) {
+    if (ed_json_load_object(path, &meta, err) < 0) {
         json_decref(sum);
         return -1;
     }
@@ -619,33 +603,6 @@ static int write_script(const char *gppath, const plot_cfg *c, const plot_run *r
 
 /* Runs argv with stdout and stderr to outfd (stdin from /dev/null), in cwd.
  * Returns the exit status, 127 if it could not be started, -1 on fork failure. */
-static int spawn_wait(char *const argv[], const char *cwd, int outfd)
-{
-    fflush(stdout);
-    fflush(stderr);
-    pid_t pid = fork();
-    if (pid < 0)
-        return -1;
-    if (pid == 0) {
-        int in = open("/dev/null", O_RDONLY);
-        if (in >= 0)
-            dup2(in, 0);
-        dup2(outfd, 1);
-        dup2(outfd, 2);
-        if (cwd && chdir(cwd) != 0)
-            _exit(126);
-        execv(argv[0], argv);
-        _exit(127);
-    }
-    int st;
-    while (waitpid(pid, &st, 0) < 0)
-        if (errno != EINTR)
-            return -1;
-    if (WIFEXITED(st))
-        return WEXITSTATUS(st);
-    return 128 + (WIFSIGNALED(st) ? WTERMSIG(st) : 0);
-}
-
 static int tmp_log(char *path, size_t n)
 {
     const char *t = getenv("TMPDIR");
@@ -676,7 +633,7 @@ static int has_terminal(const char *gp, const char *name)
     if (fd < 0)
         return -1;
     char *argv[] = {(char *)gp, "-e", "set terminal", NULL};
-    int st = spawn_wait(argv, NULL, fd);
+    int st = ed_spawn_wait(argv, NULL, fd);
     char *txt = slurp_fd(fd);
     close(fd);
     remove(log);
@@ -715,14 +672,6 @@ static void last_line(const char *txt, char *buf, size_t n)
     buf[len] = 0;
     while (*buf == ' ')
         memmove(buf, buf + 1, strlen(buf));
-}
-
-static const char *gnuplot_path(void)
-{
-    const char *e = getenv("EDBENCH_GNUPLOT");
-    if (e)
-        return e;
-    return EDBENCH_GNUPLOT;
 }
 
 static int gnuplot_usable(const char *gp)
@@ -851,7 +800,7 @@ int cmd_plot(int argc, char **argv)
     if (ed_mkdir_p(outdir, &err) || write_data(datadir, runs, ndirs, &err))
         goto fail;
 
-    const char *gp = gnuplot_path();
+    const char *gp = ed_gnuplot_path();
     if (!gnuplot_usable(gp)) {
         cfg.png_cairo = 1;
         if (write_script(gppath, &cfg, runs, ndirs, &err))
@@ -921,7 +870,7 @@ int cmd_plot(int argc, char **argv)
         goto fail;
     }
     char *gargv[] = {(char *)gp, "-e", expr, gpname, NULL};
-    int st = spawn_wait(gargv, outdir, fd);
+    int st = ed_spawn_wait(gargv, outdir, fd);
     log = slurp_fd(fd);
     close(fd);
     remove(logpath);

@@ -5,22 +5,13 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include "atomic_file.h"
+#include "gnuplot_run.h"
 #include "log.h"
 #include "marker_split.h"
 #include "mesh_io.h"
-
-static int load_json(const char *path, json_t **out, ed_err *err)
-{
-    json_error_t je;
-    *out = json_load_file(path, 0, &je);
-    if (!*out)
-        return ed_errf(err, "%s:%d: %s", path, je.line, je.text);
-    return 0;
-}
+#include "run_files.h"
 
 int ed_run_model_load(const char *run, ed_run_model *m, ed_err *err)
 {
@@ -29,8 +20,10 @@ int ed_run_model_load(const char *run, ed_run_model *m, ed_err *err)
     char path[4200];
     snprintf(path, sizeof path, "%s/model.json", run);
     json_t *root;
-    if (load_json(path, &root, err))
-        return -1;
+    int lr = ed_json_load_object(path, &root, err);
+    if (lr <= 0)
+        return lr < 0 ? -1
+                      : ed_errf(err, "%s: no such file (is %s a fit's run folder?)", path, run);
     int rc = -1;
     const char *dir = json_string_value(json_object_get(root, "dataset"));
     json_t *fxa = json_object_get(root, "effects");
@@ -73,7 +66,7 @@ int ed_run_model_load(const char *run, ed_run_model *m, ed_err *err)
     json_t *sum;
     snprintf(path, sizeof path, "%s/summary.json", run);
     ed_err e2;
-    if (load_json(path, &sum, &e2) == 0) {
+    if (ed_json_load_object(path, &sum, &e2) > 0) {
         json_t *v = json_object_get(sum, "k_rel_err_final");
         if (json_is_number(v))
             m->k_rel_err = json_number_value(v);
@@ -97,16 +90,11 @@ void ed_run_model_free(ed_run_model *m)
     memset(m, 0, sizeof *m);
 }
 
-static json_t *jnum(double v)
-{
-    return isfinite(v) ? json_real(v) : json_null();
-}
-
 static json_t *theta_json(int id, const double *th)
 {
     json_t *a = json_array();
     for (int i = 0; i < ed_effect_get_info(id)->np; i++)
-        json_array_append_new(a, jnum(th[i]));
+        json_array_append_new(a, ed_json_num(th[i]));
     return a;
 }
 
@@ -128,17 +116,17 @@ static json_t *diag_object(const ed_run_model *m, const ed_diag_result *r)
     json_object_set_new(root, "model_effects", in);
     json_object_set_new(root, "markers_fit", json_integer(r->nfit));
     json_object_set_new(root, "markers_heldout", json_integer(r->nheldout));
-    json_object_set_new(root, "rms_fit", jnum(r->rms_fit));
-    json_object_set_new(root, "rms_heldout", jnum(r->rms_heldout));
-    json_object_set_new(root, "noise", jnum(r->noise));
+    json_object_set_new(root, "rms_fit", ed_json_num(r->rms_fit));
+    json_object_set_new(root, "rms_heldout", ed_json_num(r->rms_heldout));
+    json_object_set_new(root, "noise", ed_json_num(r->noise));
     json_object_set_new(
         root, "noise_source",
         json_string(r->noise_declared ? "declared" : "estimated from the held-out RMS"));
-    json_object_set_new(root, "chi2_ratio", jnum(r->chi2_ratio));
-    json_object_set_new(root, "neighbour_correlation", jnum(r->neighbour_corr));
-    json_object_set_new(root, "objective", jnum(r->objective));
-    json_object_set_new(root, "alpha", jnum(r->alpha));
-    json_object_set_new(root, "heldout_fraction", jnum(m->heldout_fraction));
+    json_object_set_new(root, "chi2_ratio", ed_json_num(r->chi2_ratio));
+    json_object_set_new(root, "neighbour_correlation", ed_json_num(r->neighbour_corr));
+    json_object_set_new(root, "objective", ed_json_num(r->objective));
+    json_object_set_new(root, "alpha", ed_json_num(r->alpha));
+    json_object_set_new(root, "heldout_fraction", ed_json_num(m->heldout_fraction));
     json_object_set_new(root, "split_seed", json_integer((json_int_t)m->split_seed));
     /* candidates, best BIC gain first */
     int order[ED_FX_COUNT];
@@ -157,15 +145,16 @@ static json_t *diag_object(const ed_run_model *m, const ed_diag_result *r)
         json_object_set_new(e, "effect", json_string(ed_effect_get_info(c->id)->name));
         json_object_set_new(e, "params", json_integer(c->np));
         json_object_set_new(e, "theta", theta_json(c->id, c->theta));
-        json_object_set_new(e, "statistic", jnum(c->stat));
-        json_object_set_new(e, "p_value", jnum(c->pvalue));
-        json_object_set_new(e, "bic_gain", jnum(c->bic_gain));
+        json_object_set_new(e, "statistic", ed_json_num(c->stat));
+        json_object_set_new(e, "p_value", ed_json_num(c->pvalue));
+        json_object_set_new(e, "bic_gain", ed_json_num(c->bic_gain));
         json_object_set_new(e, "explained_fit",
-                            jnum(c->dss_fit / (r->rms_fit * r->rms_fit * 3 * r->nfit)));
+                            ed_json_num(c->dss_fit / (r->rms_fit * r->rms_fit * 3 * r->nfit)));
         json_object_set_new(
             e, "explained_heldout",
-            r->nheldout ? jnum(c->dss_heldout / (r->rms_heldout * r->rms_heldout * 3 * r->nheldout))
-                        : json_null());
+            r->nheldout
+                ? ed_json_num(c->dss_heldout / (r->rms_heldout * r->rms_heldout * 3 * r->nheldout))
+                : json_null());
         json_object_set_new(e, "significant", json_boolean(c->significant));
         json_array_append_new(ca, e);
     }
@@ -179,23 +168,6 @@ char *ed_diag_json(const ed_run_model *m, const ed_diag_result *r)
     char *s = json_dumps(o, JSON_INDENT(2) | JSON_REAL_PRECISION(10));
     json_decref(o);
     return s;
-}
-
-static int run_gnuplot(const char *dir, const char *script)
-{
-    pid_t pid = fork();
-    if (pid < 0)
-        return -1;
-    if (pid == 0) {
-        if (chdir(dir) != 0)
-            _exit(127);
-        execlp("gnuplot", "gnuplot", script, (char *)NULL);
-        _exit(127);
-    }
-    int st;
-    if (waitpid(pid, &st, 0) < 0)
-        return -1;
-    return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
 }
 
 int ed_diag_write(const char *run, const ed_run_model *m, const ed_diag_result *r, ed_err *err)
@@ -274,7 +246,7 @@ int ed_diag_write(const char *run, const ed_run_model *m, const ed_diag_result *
             "x with lines lc rgb '#D55E00' title 'y = x'\n",
             name, name);
     fclose(f);
-    if (run_gnuplot(run, "diagnose.gp") != 0)
+    if (ed_gnuplot_script(run, "diagnose.gp") != 0)
         ed_log(1, "diagnose: gnuplot did not draw %s/diagnose.png (the .gp and .dat are there)",
                run);
     return 0;

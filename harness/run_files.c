@@ -232,9 +232,26 @@ int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method
     return rc;
 }
 
-static json_t *jnum(double v)
+json_t *ed_json_num(double v)
 {
     return isfinite(v) ? json_real(v) : json_null();
+}
+
+int ed_json_load_object(const char *path, json_t **out, ed_err *err)
+{
+    *out = NULL;
+    if (access(path, F_OK) != 0)
+        return 0;
+    json_error_t je;
+    json_t *j = json_load_file(path, 0, &je);
+    if (!j)
+        return ed_errf(err, "%s:%d: %s", path, je.line > 0 ? je.line : 1, je.text);
+    if (!json_is_object(j)) {
+        json_decref(j);
+        return ed_errf(err, "%s:1: expected a JSON object", path);
+    }
+    *out = j;
+    return 1;
 }
 
 int ed_run_write_summary(const char *dir, const char *method, const ed_fit_result *r,
@@ -244,20 +261,20 @@ int ed_run_write_summary(const char *dir, const char *method, const ed_fit_resul
     json_object_set_new(root, "method", json_string(method));
     json_object_set_new(root, "dataset", json_string(ds->dir));
     json_object_set_new(root, "iterations", json_integer(r->iters));
-    json_object_set_new(root, "time_s", jnum(r->time_s));
-    json_object_set_new(root, "obj_exact_initial", jnum(r->obj_exact_initial));
-    json_object_set_new(root, "obj_exact_final", jnum(r->obj_exact_final));
-    json_object_set_new(root, "k_rel_err_initial", jnum(r->k_rel_err_initial));
-    json_object_set_new(root, "k_rel_err_final", jnum(r->k_rel_err_final));
+    json_object_set_new(root, "time_s", ed_json_num(r->time_s));
+    json_object_set_new(root, "obj_exact_initial", ed_json_num(r->obj_exact_initial));
+    json_object_set_new(root, "obj_exact_final", ed_json_num(r->obj_exact_final));
+    json_object_set_new(root, "k_rel_err_initial", ed_json_num(r->k_rel_err_initial));
+    json_object_set_new(root, "k_rel_err_final", ed_json_num(r->k_rel_err_final));
     json_object_set_new(root, "watchdog_passes", json_integer(r->watchdog_passes));
     json_object_set_new(root, "watchdog_backtracks", json_integer(r->watchdog_backtracks));
     json_object_set_new(root, "lbfgs_restarts", json_integer(r->lbfgs_restarts));
     json_object_set_new(root, "nan_events", json_integer(r->nan_events));
     json_object_set_new(root, "A_final", json_integer(r->A_final));
     json_object_set_new(root, "B_final", json_integer(r->B_final));
-    json_object_set_new(root, "gamma", jnum(r->gamma));
-    json_object_set_new(root, "chebyshev_rho", jnum(r->rho));
-    json_object_set_new(root, "jacobi_alpha", jnum(r->alpha_jacobi));
+    json_object_set_new(root, "gamma", ed_json_num(r->gamma));
+    json_object_set_new(root, "chebyshev_rho", ed_json_num(r->rho));
+    json_object_set_new(root, "jacobi_alpha", ed_json_num(r->alpha_jacobi));
     json_object_set_new(root, "stop_reason", json_string(r->stop_reason));
     char path[4200];
     snprintf(path, sizeof path, "%s/summary.json", dir);
@@ -291,7 +308,7 @@ int ed_run_write_model(const char *dir, const ed_dataset *ds, double heldout,
         const ed_effect_info *in = ed_effect_get_info(fx[f].id);
         json_t *e = json_object(), *th = json_array(), *pn = json_array();
         for (int i = 0; i < in->np; i++) {
-            json_array_append_new(th, jnum(fx[f].theta[i]));
+            json_array_append_new(th, ed_json_num(fx[f].theta[i]));
             json_array_append_new(pn, json_string(in->param_names[i]));
         }
         json_object_set_new(e, "name", json_string(in->name));

@@ -3,6 +3,7 @@
 #ifndef ED_RUN_FILES_H
 #define ED_RUN_FILES_H
 
+#include <jansson.h>
 #include <stdio.h>
 
 #include "dataset.h"
@@ -37,6 +38,12 @@ int ed_run_write_k(const char *dir, const ed_dataset *ds, const double *k, const
  * effects in the model with their parameters (read by diagnose and loop). */
 int ed_run_write_model(const char *dir, const ed_dataset *ds, double heldout,
                        unsigned long split_seed, const ed_effect *fx, int nfx, ed_err *err);
+
+/* A JSON number, or null for NaN and infinities. */
+json_t *ed_json_num(double v);
+/* Loads path as a JSON object: 1 with *out set, 0 if the file is absent,
+ * -1 if it is malformed (err: file:line: problem). */
+int ed_json_load_object(const char *path, json_t **out, ed_err *err);
 
 /* Facts about the build and machine, as a JSON object text (malloc'd). */
 char *ed_build_info_json(void);

@@ -570,29 +570,41 @@ int ed_effects_apply(const ed_dataset *declared, const ed_effect *fx, int nfx, e
 /* y = x + (R - I)(x - c) + t, with R - I = sin(a) K + (1 - cos a) K^2 for the
  * unit axis's cross-product matrix K (Rodrigues), so that w = 0 maps every
  * point to itself exactly. */
-static void frame_map(const double *th, const double *c, double *pts, int n)
+/* M = R(w) - I by Rodrigues' formula (row-major). */
+static void frame_matrix(const double *th, double *M)
 {
     double a = sqrt(th[0] * th[0] + th[1] * th[1] + th[2] * th[2]);
-    double M[9] = {0};
-    if (a > 0) {
-        double k[3] = {th[0] / a, th[1] / a, th[2] / a};
-        double K[9] = {0, -k[2], k[1], k[2], 0, -k[0], -k[1], k[0], 0};
-        /* 1 - cos a loses digits for small a: 2 sin^2(a/2) does not */
-        double s = sin(a), sh = sin(0.5 * a), cm = 2 * sh * sh;
-        for (int i = 0; i < 3; i++)
-            for (int j = 0; j < 3; j++) {
-                double K2 = 0;
-                for (int l = 0; l < 3; l++)
-                    K2 += K[3 * i + l] * K[3 * l + j];
-                M[3 * i + j] = s * K[3 * i + j] + cm * K2;
-            }
-    }
+    for (int i = 0; i < 9; i++)
+        M[i] = 0;
+    if (!(a > 0))
+        return;
+    double k[3] = {th[0] / a, th[1] / a, th[2] / a};
+    double K[9] = {0, -k[2], k[1], k[2], 0, -k[0], -k[1], k[0], 0};
+    /* 1 - cos a loses digits for small a: 2 sin^2(a/2) does not */
+    double s = sin(a), sh = sin(0.5 * a), cm = 2 * sh * sh;
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) {
+            double K2 = 0;
+            for (int l = 0; l < 3; l++)
+                K2 += K[3 * i + l] * K[3 * l + j];
+            M[3 * i + j] = s * K[3 * i + j] + cm * K2;
+        }
+}
+
+/* y = c + R (x - c) + t = x + M (x - c) + t, or (inverse) its undoing
+ * x = c + R^T (y - c - t) = (y - t) + M^T (y - c - t). */
+static void frame_map(const double *th, const double *c, double *pts, int n, int inverse)
+{
+    double M[9];
+    frame_matrix(th, M);
     for (int p = 0; p < n; p++) {
         double *x = pts + 3 * (size_t)p, r[3], d[3];
         for (int i = 0; i < 3; i++)
-            r[i] = x[i] - c[i];
+            r[i] = x[i] - c[i] - (inverse ? th[3 + i] : 0);
         for (int i = 0; i < 3; i++)
-            d[i] = M[3 * i] * r[0] + M[3 * i + 1] * r[1] + M[3 * i + 2] * r[2] + th[3 + i];
+            d[i] = inverse
+                       ? M[i] * r[0] + M[3 + i] * r[1] + M[6 + i] * r[2] - th[3 + i]
+                       : M[3 * i] * r[0] + M[3 * i + 1] * r[1] + M[3 * i + 2] * r[2] + th[3 + i];
         for (int i = 0; i < 3; i++)
             x[i] += d[i];
     }
@@ -602,7 +614,15 @@ void ed_effects_observe(const ed_effect *fx, int nfx, const double *centroid, do
 {
     for (int e = 0; e < nfx; e++)
         if (fx[e].id == ED_FX_FRAME)
-            frame_map(fx[e].theta, centroid, pts, n);
+            frame_map(fx[e].theta, centroid, pts, n, 0);
+}
+
+void ed_effects_unobserve(const ed_effect *fx, int nfx, const double *centroid, double *pts, int n)
+{
+    /* the frames compose as y = F_last(... F_first(x)): undo them backwards */
+    for (int e = nfx - 1; e >= 0; e--)
+        if (fx[e].id == ED_FX_FRAME)
+            frame_map(fx[e].theta, centroid, pts, n, 1);
 }
 
 void ed_effect_free(ed_effect *fx)

@@ -55,6 +55,7 @@ typedef struct {
     int id;
     double theta[ED_EFFECT_MAXP];
     double *sag_U;
+    double fd_scale[ED_EFFECT_MAXP]; /* difference-step scales (effect_model.c; 0: not yet) */
 } ed_effect;
 
 const ed_effect_info *ed_effect_get_info(int id);
@@ -81,6 +82,8 @@ int ed_effects_apply(const ed_dataset *declared, const ed_effect *fx, int nfx, e
  * simulation frame to the frame the markers are seen in. centroid is the
  * mesh centroid (ed_mesh_centroid). */
 void ed_effects_observe(const ed_effect *fx, int nfx, const double *centroid, double *pts, int n);
+/* Its inverse: maps n observed points back to the simulation frame. */
+void ed_effects_unobserve(const ed_effect *fx, int nfx, const double *centroid, double *pts, int n);
 void ed_mesh_centroid(const ed_mesh *m, double *c);
 
 /* The unit sag field U at the dataset's shape for the parameters k: the

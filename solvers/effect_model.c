@@ -6,41 +6,6 @@
 
 #include "system.h"
 
-/* R(w) by Rodrigues' formula, row-major. */
-static void rotation(const double *w, double *R)
-{
-    double th = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
-    double a = th > 1e-300 ? sin(th) / th : 1.0;
-    double b = th > 1e-300 ? (1 - cos(th)) / (th * th) : 0.5;
-    double K[9] = {0, -w[2], w[1], w[2], 0, -w[0], -w[1], w[0], 0};
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) {
-            double kk = 0;
-            for (int l = 0; l < 3; l++)
-                kk += K[3 * i + l] * K[3 * l + j];
-            R[3 * i + j] = (i == j) + a * K[3 * i + j] + b * kk;
-        }
-}
-
-void ed_fx_unobserve(const ed_effect *fx, int nfx, const double *c, double *pts, int n)
-{
-    /* the frames compose as y = F_last(... F_first(x)): undo them backwards */
-    for (int f = nfx - 1; f >= 0; f--) {
-        if (fx[f].id != ED_FX_FRAME)
-            continue;
-        double R[9];
-        rotation(fx[f].theta, R);
-        const double *t = fx[f].theta + 3;
-        for (int q = 0; q < n; q++) {
-            double d[3], *p = pts + 3 * q;
-            for (int i = 0; i < 3; i++)
-                d[i] = p[i] - c[i] - t[i];
-            for (int i = 0; i < 3; i++)
-                p[i] = c[i] + R[i] * d[0] + R[3 + i] * d[1] + R[6 + i] * d[2];
-        }
-    }
-}
-
 int ed_fx_model_dataset(const ed_dataset *declared, const ed_effect *fx, int nfx, ed_dataset *out,
                         ed_err *err)
 {
@@ -49,7 +14,7 @@ int ed_fx_model_dataset(const ed_dataset *declared, const ed_effect *fx, int nfx
     double c[3];
     ed_mesh_centroid(&declared->mesh, c);
     for (int j = 0; j < out->nsamples; j++)
-        ed_fx_unobserve(fx, nfx, c, out->samples[j].marker, out->samples[j].nmarker);
+        ed_effects_unobserve(fx, nfx, c, out->samples[j].marker, out->samples[j].nmarker);
     return 0;
 }
 
@@ -61,7 +26,7 @@ int ed_fx_residual(const ed_effect *fx, int nfx, const double *c, const ed_sampl
         int n = mk[j].nmarker;
         double *y = out + 3 * o;
         memcpy(y, mk[j].marker, sizeof(double) * 3 * (size_t)n);
-        ed_fx_unobserve(fx, nfx, c, y, n);
+        ed_effects_unobserve(fx, nfx, c, y, n);
         for (int q = 0; q < n; q++)
             for (int i = 0; i < 3; i++)
                 y[3 * q + i] = x[j][3 * mk[j].marker_v[q] + i] - y[3 * q + i];
@@ -109,29 +74,70 @@ int ed_effect_parse_spec(const char *spec, ed_effect *fx, ed_err *err)
     return 0;
 }
 
-double ed_fx_fd_step(const ed_dataset *ds, int id, int i, const double *theta)
+double ed_fx_fd_step(const ed_dataset *ds, ed_effect *fx, int i)
 {
     /* relative to the size of the effect's default injection (the group
-     * of i: rotation and shift apart for the frame) */
-    double def[ED_EFFECT_MAXP] = {0};
-    ed_err e;
-    const ed_effect_info *in = ed_effect_get_info(id);
-    double s = 0, v = 0;
-    if (ed_effect_inject_theta(id, ds, NAN, 1, def, &e) == 0) {
-        int a = 0, b = in->np;
-        if (id == ED_FX_FRAME)
-            a = i < 3 ? 0 : 3, b = a + 3;
-        for (int l = a; l < b; l++) {
-            s += def[l] * def[l];
-            v += theta[l] * theta[l];
+     * of i: rotation and shift apart for the frame), which is computed
+     * once per effect: for sag without declared gravity it takes a solve */
+    const ed_effect_info *in = ed_effect_get_info(fx->id);
+    int a = 0, b = in->np;
+    if (fx->id == ED_FX_FRAME)
+        a = i < 3 ? 0 : 3, b = a + 3;
+    if (fx->fd_scale[i] == 0) {
+        double def[ED_EFFECT_MAXP] = {0};
+        ed_err e;
+        double s = 0;
+        if (ed_effect_inject_theta(fx->id, ds, NAN, 1, def, &e) == 0) {
+            for (int l = a; l < b; l++)
+                s += def[l] * def[l];
+            s = sqrt(s);
+            fx->fd_scale[i] = s > 0 ? s : 1;
+        } else {
+            fx->fd_scale[i] = -1; /* no default: a plain step */
         }
     }
-    s = sqrt(s);
+    if (fx->fd_scale[i] < 0)
+        return 1e-4;
+    double v = 0;
+    for (int l = a; l < b; l++)
+        v += fx->theta[l] * fx->theta[l];
     v = sqrt(v);
-    if (!(s > 0))
-        s = 1;
-    double h = 1e-4 * (v > s ? v : s);
-    return h;
+    return 1e-4 * (v > fx->fd_scale[i] ? v : fx->fd_scale[i]);
+}
+
+/* The model at theta_i = t of fx[e], states x fixed: grad_x E of every
+ * sample into g (n per sample), the fitting residuals into rf and, if ho is
+ * non-NULL, the held-out ones into rh. */
+static int model_at(const ed_dataset *declared, ed_effect *fx, int nfx, int e, int i, double t,
+                    const double *k, double *const *x, double *g, double *rf, const ed_sample *ho,
+                    double *rh, ed_err *err)
+{
+    double t0 = fx[e].theta[i];
+    fx[e].theta[i] = t;
+    ed_dataset md;
+    ed_system ms;
+    int rc = 0;
+    if (ed_fx_model_dataset(declared, fx, nfx, &md, err)) {
+        rc = -1;
+    } else if (ed_system_init(&ms, &md, 0, err)) {
+        ed_dataset_free(&md);
+        rc = -1;
+    } else {
+        for (int j = 0; j < ms.nsamples && !rc; j++)
+            if (!isfinite(ed_system_energy(&ms, j, k, x[j], g + (size_t)ms.n * j)))
+                rc = ed_errf(err, "effect %s: a tet inverts at %s = %g",
+                             ed_effect_get_info(fx[e].id)->name,
+                             ed_effect_get_info(fx[e].id)->param_names[i], t);
+        double c[3];
+        ed_mesh_centroid(&declared->mesh, c);
+        ed_fx_residual(fx, nfx, c, declared->samples, ms.nsamples, x, rf);
+        if (ho)
+            ed_fx_residual(fx, nfx, c, ho, ms.nsamples, x, rh);
+        ed_system_free(&ms);
+        ed_dataset_free(&md);
+    }
+    fx[e].theta[i] = t0;
+    return rc;
 }
 
 int ed_fx_sensitivity(const ed_dataset *declared, ed_effect *fx, int nfx, int e, const double *k,
@@ -142,8 +148,6 @@ int ed_fx_sensitivity(const ed_dataset *declared, ed_effect *fx, int nfx, int e,
         *square = 0;
     const ed_system *sys = ev->sys;
     int J = sys->nsamples, n = sys->n, np = ed_effect_get_info(fx[e].id)->np;
-    double c[3];
-    ed_mesh_centroid(&declared->mesh, c);
     int nfit = 0, nho = 0;
     for (int j = 0; j < J; j++) {
         nfit += declared->samples[j].nmarker;
@@ -161,7 +165,7 @@ int ed_fx_sensitivity(const ed_dataset *declared, ed_effect *fx, int nfx, int e,
         if (!g[s] || !rf[s] || !rh[s] || !z)
             rc = ed_errf(err, "out of memory for the effect sensitivities");
     for (int i = 0; i < np && !rc; i++) {
-        double t0 = fx[e].theta[i], h = ed_fx_fd_step(declared, fx[e].id, i, fx[e].theta);
+        double t0 = fx[e].theta[i], h = ed_fx_fd_step(declared, &fx[e], i);
         double tp = t0 + h, tm = t0 - h, den = 2 * h;
         if (fx[e].id == ED_FX_PATCH && t0 < h) {
             /* a point force spread over radius r changes the response by
@@ -181,33 +185,9 @@ int ed_fx_sensitivity(const ed_dataset *declared, ed_effect *fx, int nfx, int e,
             tm = t0;
             den = h;
         }
-        for (int s = 0; s < 2 && !rc; s++) {
-            fx[e].theta[i] = s ? tm : tp;
-            ed_dataset md;
-            memset(&md, 0, sizeof md);
-            ed_system ms;
-            if (ed_fx_model_dataset(declared, fx, nfx, &md, err)) {
-                rc = -1;
-                break;
-            }
-            if (ed_system_init(&ms, &md, 0, err)) {
-                ed_dataset_free(&md);
-                rc = -1;
-                break;
-            }
-            for (int j = 0; j < J; j++)
-                if (!isfinite(ed_system_energy(&ms, j, k, ev->x[j], g[s] + (size_t)n * j)))
-                    rc = ed_errf(err, "effect %s: a tet inverts at the step %g of %s",
-                                 ed_effect_get_info(fx[e].id)->name, h,
-                                 ed_effect_get_info(fx[e].id)->param_names[i]);
-            /* the data side: markers mapped back at theta +- h */
-            ed_fx_residual(fx, nfx, c, declared->samples, J, ev->x, rf[s]);
-            if (heldout)
-                ed_fx_residual(fx, nfx, c, heldout, J, ev->x, rh[s]);
-            ed_system_free(&ms);
-            ed_dataset_free(&md);
-        }
-        fx[e].theta[i] = t0;
+        for (int s = 0; s < 2 && !rc; s++)
+            rc = model_at(declared, fx, nfx, e, i, s ? tm : tp, k, ev->x, g[s], rf[s], heldout,
+                          rh[s], err);
         if (rc)
             break;
         /* dx = -H^-1 dg */
@@ -247,63 +227,37 @@ int ed_fx_theta_gradient(const ed_dataset *declared, ed_effect *fx, int nfx, con
     int J = sys->nsamples, n = sys->n, nf = 0, o = 0;
     for (int j = 0; j < J; j++)
         nf += declared->samples[j].nmarker;
-    double c[3];
-    ed_mesh_centroid(&declared->mesh, c);
-    double *gp = malloc(sizeof(double) * (size_t)n * 2), *gm = gp ? gp + n : NULL;
-    double *r = malloc(sizeof(double) * 3 * (size_t)(nf + 1) * 3);
+    size_t nn = (size_t)n * (size_t)J, nr = 3 * (size_t)(nf + 1);
+    double *gp = malloc(sizeof(double) * nn * 2), *gm = gp ? gp + nn : NULL;
+    double *r = malloc(sizeof(double) * nr * 3);
     if (!gp || !r) {
         free(gp);
         free(r);
         return ed_errf(err, "out of memory for the effect gradient");
     }
-    double *rp = r + 3 * (nf + 1), *rm = rp + 3 * (nf + 1);
+    double *rp = r + nr, *rm = rp + nr, c[3];
+    ed_mesh_centroid(&declared->mesh, c);
     ed_fx_residual(fx, nfx, c, declared->samples, J, ev->x, r);
     int rc = 0;
     for (int e = 0; e < nfx && !rc; e++) {
         int np = ed_effect_get_info(fx[e].id)->np;
         for (int i = 0; i < np && !rc; i++, o++) {
-            double t0 = fx[e].theta[i], h = ed_fx_fd_step(declared, fx[e].id, i, fx[e].theta);
+            double t0 = fx[e].theta[i], h = ed_fx_fd_step(declared, &fx[e], i);
             double tp = t0 + h, tm = t0 - h;
             if ((fx[e].id == ED_FX_PATCH || fx[e].id == ED_FX_MOONEY) && tm < 0)
                 tm = t0; /* both live in [0, ...): a forward difference */
+            if (model_at(declared, fx, nfx, e, i, tp, k, ev->x, gp, rp, NULL, NULL, err) ||
+                model_at(declared, fx, nfx, e, i, tm, k, ev->x, gm, rm, NULL, NULL, err)) {
+                rc = -1;
+                break;
+            }
             double gsum = 0;
-            ed_dataset mp, mm;
-            ed_system sp, sm;
-            fx[e].theta[i] = tp;
-            int a = ed_fx_model_dataset(declared, fx, nfx, &mp, err);
-            fx[e].theta[i] = tm;
-            int b = a ? -1 : ed_fx_model_dataset(declared, fx, nfx, &mm, err);
-            fx[e].theta[i] = t0;
-            if (a || b) {
-                if (!a)
-                    ed_dataset_free(&mp);
-                rc = -1;
-                break;
-            }
-            if (ed_system_init(&sp, &mp, 0, err) || ed_system_init(&sm, &mm, 0, err)) {
-                ed_dataset_free(&mp);
-                ed_dataset_free(&mm);
-                rc = -1;
-                break;
-            }
-            for (int j = 0; j < J; j++) {
-                ed_system_energy(&sp, j, k, ev->x[j], gp);
-                ed_system_energy(&sm, j, k, ev->x[j], gm);
+            for (int j = 0; j < J; j++)
                 for (int l = 0; l < n; l++)
-                    gsum -= ev->lam[j][l] * (gp[l] - gm[l]);
-            }
-            fx[e].theta[i] = tp;
-            ed_fx_residual(fx, nfx, c, declared->samples, J, ev->x, rp);
-            fx[e].theta[i] = tm;
-            ed_fx_residual(fx, nfx, c, declared->samples, J, ev->x, rm);
-            fx[e].theta[i] = t0;
+                    gsum -= ev->lam[j][l] * (gp[(size_t)n * j + l] - gm[(size_t)n * j + l]);
             for (int l = 0; l < 3 * nf; l++)
                 gsum += r[l] * (rp[l] - rm[l]);
             g[o] = gsum / (tp - tm);
-            ed_system_free(&sp);
-            ed_system_free(&sm);
-            ed_dataset_free(&mp);
-            ed_dataset_free(&mm);
         }
     }
     free(gp);

@@ -21,10 +21,6 @@
 int ed_fx_model_dataset(const ed_dataset *declared, const ed_effect *fx, int nfx, ed_dataset *out,
                         ed_err *err);
 
-/* Maps n observed points back to the simulation frame (inverse of
- * ed_effects_observe), in place. */
-void ed_fx_unobserve(const ed_effect *fx, int nfx, const double *centroid, double *pts, int n);
-
 /* Residuals r = S x - y' of the samples (markers of `markers`, one sample
  * each, mapped back through the frame of fx) at the states x (per sample).
  * out: 3 * total markers, sample after sample. Returns the count. */
@@ -56,7 +52,8 @@ double ed_fx_lsq(double *const *J, int p, const double *r, int n, double *d);
  * neutral) into fx (sag_U NULL). */
 int ed_effect_parse_spec(const char *spec, ed_effect *fx, ed_err *err);
 
-/* Central-difference step of parameter i of effect id on ds. */
-double ed_fx_fd_step(const ed_dataset *ds, int id, int i, const double *theta);
+/* Central-difference step of parameter i of the effect on ds (its scale
+ * is cached in fx->fd_scale). */
+double ed_fx_fd_step(const ed_dataset *ds, ed_effect *fx, int i);
 
 #endif

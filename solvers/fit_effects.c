@@ -49,8 +49,9 @@ static void model_eval_free(model_eval *m)
     m->live = 0;
 }
 
-static int model_eval_run(model_eval *m, const ed_dataset *declared, const ed_effect *fx, int nfx,
-                          const double *k, double *misfit, ed_err *err)
+/* The model (declared, fx) with its system and exact evaluator (not run). */
+static int model_eval_open(model_eval *m, const ed_dataset *declared, const ed_effect *fx, int nfx,
+                           int threads, ed_err *err)
 {
     memset(m, 0, sizeof *m);
     if (ed_fx_model_dataset(declared, fx, nfx, &m->md, err))
@@ -59,12 +60,20 @@ static int model_eval_run(model_eval *m, const ed_dataset *declared, const ed_ef
         ed_dataset_free(&m->md);
         return -1;
     }
-    if (ed_eval_exact_init(&m->ev, &m->sys, 0, err)) {
+    if (ed_eval_exact_init(&m->ev, &m->sys, threads, err)) {
         ed_system_free(&m->sys);
         ed_dataset_free(&m->md);
         return -1;
     }
     m->live = 1;
+    return 0;
+}
+
+static int model_eval_run(model_eval *m, const ed_dataset *declared, const ed_effect *fx, int nfx,
+                          const double *k, double *misfit, ed_err *err)
+{
+    if (model_eval_open(m, declared, fx, nfx, 0, err))
+        return -1;
     double C;
     if (ed_eval_exact_run(&m->ev, k, &C, NULL, err)) {
         model_eval_free(m);
@@ -210,19 +219,8 @@ static lbfgsfloatval_t joint_evaluate(void *inst, const lbfgsfloatval_t *z, lbfg
             return INFINITY;
     }
     model_eval m;
-    memset(&m, 0, sizeof m);
-    if (ed_fx_model_dataset(c->declared, c->fx, c->nfx, &m.md, &e))
+    if (model_eval_open(&m, c->declared, c->fx, c->nfx, c->o->threads, &e))
         return INFINITY;
-    if (ed_system_init(&m.sys, &m.md, 1, &e)) {
-        ed_dataset_free(&m.md);
-        return INFINITY;
-    }
-    if (ed_eval_exact_init(&m.ev, &m.sys, c->o->threads, &e)) {
-        ed_system_free(&m.sys);
-        ed_dataset_free(&m.md);
-        return INFINITY;
-    }
-    m.live = 1;
     m.ev.nopt.tol = c->o->newton_tol;
     int J = m.sys.nsamples, nn = m.sys.n;
     for (int j = 0; j < J; j++)
@@ -305,7 +303,7 @@ static int joint_lbfgs(const ed_dataset *declared, ed_effect *fx, int nfx, const
      * steps are balanced between k (order k0) and theta */
     for (int f = 0, q = 0; f < nfx; f++)
         for (int i = 0; i < ed_effect_get_info(fx[f].id)->np; i++, q++)
-            c.scale[q] = 1e4 * ed_fx_fd_step(declared, fx[f].id, i, fx[f].theta);
+            c.scale[q] = 1e4 * ed_fx_fd_step(declared, &fx[f], i);
     c.x = calloc((size_t)J, sizeof(double *));
     lbfgsfloatval_t *z = lbfgs_malloc(nt + P);
     if (!c.x || !z) {
