@@ -24,6 +24,8 @@ static const char *help =
     "  --tets N       approximate tet count (teddy 49000, skull 130000)\n"
     "  --res N        cube cells per side (default 30: 162,000 tets)\n"
     "  --markers N    use N random surface vertices as markers (default: all)\n"
+    "  --load-scale F multiply every declared contact force by F (default 1)\n"
+    "  --spring-scale F  multiply every declared spring stiffness by F (default 1)\n"
     "  --cache DIR    where meshes are cached (default: $EDBENCH_CACHE or build/cache)\n"
     "  --force        replace DIR if it exists\n"
     "  --effect NAME[=VALUE]  inject an undeclared effect into the markers only\n"
@@ -40,6 +42,10 @@ static void print_effects(void)
         const ed_effect_info *in = ed_effect_get_info(i);
         printf("  %-11s [%s] %s\n", in->name, in->units, in->summary);
     }
+    printf("Outside the model library (no candidate of diagnose; for testing it):\n"
+           "  layers      [fraction] striped stiffness k (1 + A sin(2 pi x.d / w)), w = 4 surface\n"
+           "              edges; VALUE = the amplitude A in [0, 1) (default %g)\n",
+           ED_LAYERS_DEFAULT);
 }
 
 /* Exact solve of every sample of ds at k_true; the markers of out (the same
@@ -86,21 +92,37 @@ static int fill_markers(const ed_dataset *ds, ed_dataset *out, const ed_effect *
     return rc;
 }
 
-/* --effect NAME[=VALUE] */
-static void parse_effect(const char *spec, ed_effect *fx, double *value, int *nfx)
+/* --effect NAME[=VALUE]; layers (outside the library) goes to *layers */
+static void parse_effect(const char *spec, ed_effect *fx, double *value, int *nfx, double *layers)
 {
     char name[64];
     const char *eq = strchr(spec, '=');
     size_t nl = eq ? (size_t)(eq - spec) : strlen(spec);
     snprintf(name, sizeof name, "%.*s", (int)(nl < sizeof name ? nl : sizeof name - 1), spec);
     int id = ed_effect_find(name);
+    if (id < 0 && strcmp(name, "layers") == 0) {
+        if (!isnan(*layers))
+            ed_die("generate: --effect layers is given twice");
+        *layers = ED_LAYERS_DEFAULT;
+        if (eq) {
+            char *end;
+            *layers = strtod(eq + 1, &end);
+            ed_err err;
+            if (end == eq + 1 || *end || isnan(*layers))
+                ed_die("generate: --effect layers: VALUE must be a number, got '%s'", eq + 1);
+            if (ed_layers_check_value(*layers, &err))
+                ed_die("generate: %s", err.msg);
+        }
+        return;
+    }
     if (id < 0) {
         char list[256] = "";
         for (int i = 0; i < ED_FX_COUNT; i++) {
             strcat(list, i ? ", " : "");
             strcat(list, ed_effect_get_info(i)->name);
         }
-        ed_die("generate: --effect: unknown effect '%s' (%s)", name, list);
+        ed_die("generate: --effect: unknown effect '%s' (%s; and layers, outside the library)",
+               name, list);
     }
     for (int i = 0; i < *nfx; i++)
         if (fx[i].id == id)
@@ -229,6 +251,7 @@ int cmd_generate(int argc, char **argv)
     double fx_value[ED_FX_COUNT];
     int nfx = 0;
     const char *spec = NULL;
+    double layers = NAN, load_scale = 1, spring_scale = 1;
     while (a.i < argc) {
         if (ed_arg_flag(&a, "--help") || ed_arg_flag(&a, "-h")) {
             fputs(help, stdout);
@@ -236,7 +259,7 @@ int cmd_generate(int argc, char **argv)
             return 0;
         }
         if (ed_arg_str(&a, "--effect", &spec)) {
-            parse_effect(spec, fx, fx_value, &nfx);
+            parse_effect(spec, fx, fx_value, &nfx, &layers);
             continue;
         }
         if (ed_arg_common(&a) || ed_arg_str(&a, "-o", &out) ||
@@ -245,6 +268,8 @@ int cmd_generate(int argc, char **argv)
             ed_arg_int(&a, "--tets", &o.tets, 6, 100000000) ||
             ed_arg_int(&a, "--res", &o.res, 1, 1000) ||
             ed_arg_int(&a, "--markers", &o.markers, 1, 100000000) ||
+            ed_arg_double(&a, "--load-scale", &load_scale, 1e-6, 1e6) ||
+            ed_arg_double(&a, "--spring-scale", &spring_scale, 1e-9, 1e9) ||
             ed_arg_str(&a, "--cache", &cache))
             continue;
         if (ed_arg_set(&a, "--force", &force))
@@ -287,15 +312,38 @@ int cmd_generate(int argc, char **argv)
     }
     ed_log(1, "generate: %s: %d vertices, %d tets, %d samples (%.1f s)", name, ds.mesh.nv,
            ds.mesh.nt, ds.nsamples, ed_now() - t0);
-    for (int j = 0; j < ds.nsamples; j++)
-        ds.samples[j].index_base = 1;
+    for (int j = 0; j < ds.nsamples; j++) {
+        ed_sample *s = &ds.samples[j];
+        s->index_base = 1;
+        for (int q = 0; q < 3 * s->nforce; q++)
+            s->force[q] *= load_scale;
+        for (int q = 0; q < s->nspring; q++)
+            s->stiffness[q] *= spring_scale;
+    }
     ds.noise = noise > 0 ? noise : 0;
+    /* the material the markers are solved with: k_true, or striped */
+    double *k_phys = k_true, layers_dir[3] = {0, 0, 0}, layers_w = 0;
+    char outside[512] = "[]";
+    if (!isnan(layers)) {
+        k_phys = malloc(sizeof(double) * (size_t)ds.mesh.nt);
+        if (!k_phys)
+            ed_die("generate: out of memory");
+        ed_layers_stiffness(&ds.mesh, k_true, layers, o.seed, k_phys, layers_dir, &layers_w);
+        ed_log(1, "generate: effect layers (outside the library) = %.6g, wavelength %.4g", layers,
+               layers_w);
+        snprintf(outside, sizeof outside,
+                 "[\n    {\"name\": \"layers\", \"value\": %.17g, \"in_library\": false, "
+                 "\"direction\": [%.17g, %.17g, %.17g], \"wavelength\": %.17g}\n  ]",
+                 layers, layers_dir[0], layers_dir[1], layers_dir[2], layers_w);
+    }
     double worst = 0;
     char *fxjson = NULL;
     if (nfx == 0)
-        rc = fill_markers(&ds, &ds, NULL, 0, NULL, k_true, noise, o.seed, &worst, &err);
+        rc = fill_markers(&ds, &ds, NULL, 0, NULL, k_phys, noise, o.seed, &worst, &err);
     else
-        rc = inject_effects(&ds, k_true, fx, nfx, fx_value, noise, o.seed, &worst, &fxjson, &err);
+        rc = inject_effects(&ds, k_phys, fx, nfx, fx_value, noise, o.seed, &worst, &fxjson, &err);
+    if (k_phys != k_true)
+        free(k_phys);
     char tmp[4200], path[4300];
     snprintf(tmp, sizeof tmp, "%s.tmp.%ld", out, (long)getpid());
     if (!rc)
@@ -315,8 +363,11 @@ int cmd_generate(int argc, char **argv)
         if (!rc) {
             fprintf(af.f,
                     "{\n  \"problem\": \"%s\",\n  \"seed\": %lu,\n  \"noise\": %.17g,\n"
-                    "  \"truth_rel_residual_max\": %.3g,\n  \"effects\": %s,\n  \"info\": %s\n}\n",
-                    name, o.seed, noise, worst, fxjson ? fxjson : "[]", info ? info : "{}");
+                    "  \"load_scale\": %.17g,\n  \"spring_scale\": %.17g,\n"
+                    "  \"truth_rel_residual_max\": %.3g,\n  \"effects\": %s,\n"
+                    "  \"outside_effects\": %s,\n  \"info\": %s\n}\n",
+                    name, o.seed, noise, load_scale, spring_scale, worst, fxjson ? fxjson : "[]",
+                    outside, info ? info : "{}");
             rc = ed_atomic_commit(&af, &err);
         }
     }

@@ -115,6 +115,16 @@ int ed_effect_check_value(int id, double value, ed_err *err);
  * degrees; the others: theta[0]). */
 double ed_effect_value(int id, const double *theta);
 
+/* Outside the library (generate only; docs/effects.md): "layers", a
+ * striped stiffness k_true (1 + A sin(2 pi c.d / w)) that neither k nor any
+ * library effect can represent. A in [0, 1) (NaN: the default 0.5 passes). */
+#define ED_LAYERS_DEFAULT 0.5
+int ed_layers_check_value(double amplitude, ed_err *err);
+/* k_out (nt) for the tets' centroids; the seeded direction (dir[3]) and
+ * the wavelength w (four mean surface edges) are returned for truth/. */
+void ed_layers_stiffness(const ed_mesh *m, const double *k_true, double amplitude,
+                         unsigned long seed, double *k_out, double *dir, double *wavelength);
+
 /* Length of the diagonal of the vertices' bounding box. */
 double ed_mesh_bbox_diagonal(const ed_mesh *m);
 /* Mean edge length of the boundary triangles (prepared mesh). */

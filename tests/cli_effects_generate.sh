@@ -187,6 +187,58 @@ b = json.load(open("seed6/truth/generator.json"))["effects"][0]["theta"]
 assert a != b'
 check "the sagged dataset loads and simulates" bash -c "'$ED' simulate sag -q >/dev/null 2>&1"
 
+# layers (outside the library): the declared files as plain, truth/k.txt
+# as plain (the stripes are not part of k), other markers, and the effect
+# recorded under outside_effects only.
+gen layers --effect layers=0.3
+check "layers: problem.json and mesh as declared" bash -c \
+    'cmp -s plain/problem.json layers/problem.json && cmp -s plain/mesh.node layers/mesh.node'
+check "layers: truth/k.txt as plain" cmp -s plain/truth/k.txt layers/truth/k.txt
+check "layers: markers differ, forces and springs as declared" bash -c '
+    for s in plain/samples/*.txt; do b=$(basename "$s")
+        cmp -s <(sed "/^markers/,\$d" "$s") <(sed "/^markers/,\$d" "layers/samples/$b") || exit 1
+        cmp -s <(sed -n "/^markers/,\$p" "$s") <(sed -n "/^markers/,\$p" "layers/samples/$b") && exit 1
+    done; exit 0'
+check "layers: recorded outside the library" python3 -c '
+import json, math
+g = json.load(open("layers/truth/generator.json"))
+assert g["effects"] == [] and len(g["outside_effects"]) == 1
+o = g["outside_effects"][0]
+assert o["name"] == "layers" and o["in_library"] is False and o["value"] == 0.3
+assert abs(math.sqrt(sum(d * d for d in o["direction"])) - 1) < 1e-14 and o["wavelength"] > 0'
+
+# --load-scale and --spring-scale change the declared forces and springs
+# by exactly that factor (and so the markers); truth/ records them.
+gen scaled --load-scale 2 --spring-scale 0.5
+check "scales: every force doubled and every spring stiffness halved" python3 -c '
+import glob, os
+def read(p):
+    f, k, sec = [], [], None
+    for l in open(p):
+        w = l.split()
+        if not w or w[0].startswith("#"):
+            continue
+        if w[0] in ("forces", "springs", "markers"):
+            sec = w[0]
+            continue
+        if sec == "forces":
+            f.append([float(x) for x in w[1:4]])
+        elif sec == "springs":
+            k.append(float(w[-1]))
+    return f, k
+n = 0
+for p in sorted(glob.glob("plain/samples/*.txt")):
+    f0, k0 = read(p)
+    f1, k1 = read("scaled/samples/" + os.path.basename(p))
+    assert len(f0) == len(f1) > 0 and len(k0) == len(k1) > 0
+    assert all(b == 2 * a for u, v in zip(f0, f1) for a, b in zip(u, v))
+    assert all(b == 0.5 * a for a, b in zip(k0, k1))
+    n += 1
+assert n == 3
+import json
+g = json.load(open("scaled/truth/generator.json"))
+assert g["load_scale"] == 2 and g["spring_scale"] == 0.5'
+
 # Help lists the effects.
 check "--help lists the effects" bash -c "'$ED' generate --help | grep -q 'compliance' && '$ED' generate --help | grep -q -- '--effect'"
 
@@ -194,7 +246,7 @@ check "--help lists the effects" bash -c "'$ED' generate --help | grep -q 'compl
 : >"$W/out.txt"
 : >"$W/err.txt"
 for arg in wind compliance=0 compliance=-2 mooney=1 mooney=-0.1 patch=-1 gravity=abc gravity=1x \
-    gravity=-1 sag=-1 frame=200 'gravity=' gravity=nan gravity=inf; do
+    gravity=-1 sag=-1 frame=200 'gravity=' gravity=nan gravity=inf layers=1 layers=-0.5 layers=x; do
     rm -rf badout
     before=$(ls -A "$W" | sort | tr '\n' ' ')
     "$ED" generate cube --res 4 -o badout --effect "$arg" >"$W/out.txt" 2>"$W/err.txt"
@@ -211,6 +263,12 @@ done
 "$ED" generate cube --res 4 -o badout --effect gravity --effect gravity >/dev/null 2>"$W/err.txt"
 rc=$?
 check "a repeated effect is refused" [ $rc -ne 0 -a ! -e badout -a "$(wc -l <"$W/err.txt")" -eq 1 ]
+for arg in "--load-scale 0" "--spring-scale -1" "--load-scale abc"; do
+    # shellcheck disable=SC2086
+    "$ED" generate cube --res 4 -o badout $arg >/dev/null 2>"$W/err.txt"
+    rc=$?
+    check "$arg refused in one line, nothing written" [ $rc -ne 0 -a ! -e badout -a "$(wc -l <"$W/err.txt")" -eq 1 ]
+done
 
 echo "$PASS passed, $FAIL failed"
 [ $FAIL -eq 0 ]

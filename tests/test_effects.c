@@ -597,6 +597,50 @@ static void test_registry(void)
           "unknown");
 }
 
+/* layers (outside the library): the stripes' factor 1 + A sin(2 pi c.d / w)
+ * at each tet centroid, a unit seeded direction, the wavelength of four
+ * mean surface edges, deterministic for a seed, and stripes of both signs
+ * (a mean factor near 1 over the cube's 384 tets). Not in the registry. */
+static void test_layers(void)
+{
+    const ed_mesh *m = &cube.mesh;
+    int nt = m->nt;
+    double *ka = malloc(sizeof(double) * (size_t)nt), *kb = malloc(sizeof(double) * (size_t)nt);
+    double da[3], db[3], wa, wb;
+    ed_layers_stiffness(m, k_true, 0.4, 7, ka, da, &wa);
+    ed_layers_stiffness(m, k_true, 0.4, 7, kb, db, &wb);
+    CHECK(same(ka, kb, sizeof(double) * (size_t)nt) && same(da, db, sizeof da) && wa == wb,
+          "layers: deterministic");
+    CHECK(fabs(norm3(da) - 1) < 1e-14, "layers: unit direction (%.17g)", norm3(da));
+    CHECK(fabs(wa - 4 * ed_mesh_mean_surface_edge(m)) < 1e-15 * wa, "layers: wavelength %g", wa);
+    double worst = 0, mean = 0, lo = 2, hi = 0;
+    for (int t = 0; t < nt; t++) {
+        double c[3] = {0, 0, 0};
+        for (int a = 0; a < 4; a++)
+            for (int i = 0; i < 3; i++)
+                c[i] += 0.25 * m->X[3 * (size_t)m->tet[4 * t + a] + i];
+        double f = 1 + 0.4 * sin(2 * 3.14159265358979323846 *
+                                 (c[0] * da[0] + c[1] * da[1] + c[2] * da[2]) / wa);
+        worst = fmax(worst, fabs(ka[t] - k_true[t] * f) / k_true[t]);
+        mean += ka[t] / k_true[t] / nt;
+        lo = fmin(lo, ka[t] / k_true[t]);
+        hi = fmax(hi, ka[t] / k_true[t]);
+    }
+    CHECK(worst < 1e-14, "layers: factor as defined (worst %.3g)", worst);
+    CHECK(lo >= 0.6 - 1e-12 && hi <= 1.4 + 1e-12 && lo < 0.8 && hi > 1.2,
+          "layers: stripes of both signs within 1 +- A (%.3f..%.3f)", lo, hi);
+    CHECK(fabs(mean - 1) < 0.1, "layers: mean factor %.4f", mean);
+    ed_layers_stiffness(m, k_true, 0.4, 8, kb, db, &wb);
+    CHECK(!same(da, db, sizeof da), "layers: another seed, another direction");
+    ed_err e;
+    CHECK(ed_layers_check_value(1, &e) && ed_layers_check_value(-0.1, &e) &&
+              !ed_layers_check_value(0, &e) && !ed_layers_check_value(NAN, &e),
+          "layers: value range [0, 1)");
+    CHECK(ed_effect_find("layers") == -1, "layers: not a library effect");
+    free(ka);
+    free(kb);
+}
+
 int main(void)
 {
     /* bit-identity checks compare whole gradients: one thread */
@@ -611,6 +655,7 @@ int main(void)
     test_mooney();
     test_frame();
     test_sag();
+    test_layers();
     ed_dataset_free(&cube);
     free(k_true);
     return check_done();
