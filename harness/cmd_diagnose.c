@@ -18,18 +18,20 @@ static const char *help =
     "  --json        print the diagnosis as JSON (it is always written to\n"
     "                RUN/diagnose.json)\n"
     "  --alpha A     significance level, split over the candidates (default 1e-3)\n"
+    "  --explain F   an effect is claimed only when its fit explains at least the\n"
+    "                fraction F of the residual beyond the noise (default 0.5)\n"
     "  --noise S     marker noise sigma (default: problem.json's, else estimated\n"
     "                from the held-out residual)\n"
     "Writes RUN/diagnose.json, RUN/residual.vtk and, when an effect is chosen,\n"
     "RUN/diagnose.png (residual against the effect's predicted signature).\n";
 
-int ed_diagnose_run(const char *run, double alpha, double noise, ed_diag_result *res,
-                    ed_run_model *m, ed_err *err)
+int ed_diagnose_run(const char *run, double alpha, double explain_min, double noise,
+                    ed_diag_result *res, ed_run_model *m, ed_err *err)
 {
     if (ed_run_model_load(run, m, err))
         return -1;
     double sigma = noise > 0 ? noise : m->ds.noise > 0 ? m->ds.noise : 0;
-    if (ed_diagnose(&m->ds, m->heldout, m->fx, m->nfx, m->k, sigma, alpha, res, err)) {
+    if (ed_diagnose(&m->ds, m->heldout, m->fx, m->nfx, m->k, sigma, alpha, explain_min, res, err)) {
         ed_run_model_free(m);
         return -1;
     }
@@ -62,7 +64,10 @@ static void print_text(const ed_run_model *m, const ed_diag_result *r)
                c->np, c->stat, c->pvalue, c->bic_gain, ef, eh);
         for (int p = 0; p < c->np; p++)
             printf("%s%.5g", p ? " " : "", c->theta[p]);
-        printf("%s\n", c->significant ? "  *" : "");
+        printf("  (%.0f%% of the excess)%s\n", 100 * c->excess_explained,
+               c->explains      ? "  *"
+               : c->significant ? "  (significant, partial)"
+                                : "");
     }
     printf("decision: %s\n", ed_diag_decision_text(r));
 }
@@ -72,13 +77,14 @@ int cmd_diagnose(int argc, char **argv)
     ed_args a = {argc, argv, 1, "diagnose"};
     const char *run = NULL;
     int json = 0;
-    double alpha = 1e-3, noise = -1;
+    double alpha = 1e-3, explain = 0.5, noise = -1;
     while (a.i < argc) {
         if (ed_arg_flag(&a, "--help") || ed_arg_flag(&a, "-h")) {
             fputs(help, stdout);
             return 0;
         }
         if (ed_arg_common(&a) || ed_arg_double(&a, "--alpha", &alpha, 1e-300, 0.5) ||
+            ed_arg_double(&a, "--explain", &explain, 0, 1) ||
             ed_arg_double(&a, "--noise", &noise, 1e-300, 1e300))
             continue;
         if (ed_arg_set(&a, "--json", &json))
@@ -92,7 +98,7 @@ int cmd_diagnose(int argc, char **argv)
     ed_err err = {{0}};
     ed_diag_result r;
     ed_run_model m;
-    if (ed_diagnose_run(run, alpha, noise, &r, &m, &err)) {
+    if (ed_diagnose_run(run, alpha, explain, noise, &r, &m, &err)) {
         fprintf(stderr, "edbench: diagnose: %s\n", err.msg);
         return 1;
     }

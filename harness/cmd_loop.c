@@ -23,8 +23,14 @@ static const char *help =
     "  --heldout F       held-out fraction of the marker vertices (default 0.2)\n"
     "  --split-seed S    seed of the held-out split (default 1)\n"
     "  --alpha A         significance level of the diagnosis (default 1e-3)\n"
-    "  --confirm N       refit the N best significant candidates and keep the refit\n"
-    "                    of lowest BIC (default 3)\n"
+    "  --explain F       claim an effect only when it explains the fraction F of\n"
+    "                    the residual beyond the noise (default 0.5)\n"
+    "  --confirm N       refit the N best candidates that explain the residual and\n"
+    "                    keep the refit of lowest BIC (default 3)\n"
+    "  --screen on|off   when the residual is unexplained, refit every candidate\n"
+    "                    (default on)\n"
+    "A refit is kept only when it lowers the BIC and the held-out residual and\n"
+    "explains the fraction --explain of the excess over the noise.\n"
     "  --noise S         marker noise sigma (default: declared, else estimated)\n"
     "  --force           replace DIR if it exists\n"
     "Any other option goes to every fit (e.g. --lbfgs --iters 100).\n"
@@ -35,7 +41,7 @@ typedef struct {
     int effect; /* id added at this stage, -1 for stage 0 */
     double theta[ED_EFFECT_MAXP];
     double rms_fit, rms_heldout, k_rel_err, noise;
-    char decision[96];
+    char decision[128];
 } stage_row;
 
 static int write_loop_json(const char *dir, const stage_row *st, int ns, double noise, ed_err *err)
@@ -141,7 +147,7 @@ typedef struct {
     char **fwd;
     int nfwd;
     char hs[32], ss[32];
-    double alpha, sigma;
+    double alpha, explain, sigma;
 } loop_cfg;
 
 /* fit DIR with the effects model[0..n) (started from their theta), then
@@ -182,7 +188,7 @@ static int fit_and_diagnose(const loop_cfg *c, const char *dir, const ed_effect 
     free(fa);
     if (frc)
         return ed_errf(err, "%s: the fit failed", dir);
-    return ed_diagnose_run(dir, c->alpha, c->sigma, r, m, err);
+    return ed_diagnose_run(dir, c->alpha, c->explain, c->sigma, r, m, err);
 }
 
 /* A linearised estimate can leave an effect's physical range: start the
@@ -218,9 +224,9 @@ int cmd_loop(int argc, char **argv)
     }
     if (argc < 2 || argv[1][0] == '-')
         ed_die("loop: the dataset folder comes first (edbench loop DATASET --method M -o DIR)");
-    loop_cfg c = {.dataset = argv[1], .alpha = 1e-3, .sigma = -1};
+    loop_cfg c = {.dataset = argv[1], .alpha = 1e-3, .explain = 0.5, .sigma = -1};
     const char *out = NULL;
-    int max_effects = 3, force = 0, confirm = 3;
+    int max_effects = 3, force = 0, confirm = 3, screen = 1;
     double heldout = 0.2;
     unsigned long seed = 1;
     c.fwd = malloc(sizeof(char *) * (size_t)(argc + 1));
@@ -236,10 +242,19 @@ int cmd_loop(int argc, char **argv)
             ed_arg_double(&a, "--heldout", &heldout, 0.01, 0.9) ||
             ed_arg_ulong(&a, "--split-seed", &seed) ||
             ed_arg_double(&a, "--alpha", &c.alpha, 1e-300, 0.5) ||
+            ed_arg_double(&a, "--explain", &c.explain, 0, 1) ||
             ed_arg_double(&a, "--noise", &c.sigma, 1e-300, 1e300))
             continue;
         if (ed_arg_set(&a, "--force", &force))
             continue;
+        if (strcmp(argv[a.i], "--screen") == 0 && a.i + 1 < argc) {
+            const char *v = argv[a.i + 1];
+            if (strcmp(v, "on") && strcmp(v, "off"))
+                ed_die("loop: --screen: expected on or off, got '%s'", v);
+            screen = strcmp(v, "on") == 0;
+            a.i += 2;
+            continue;
+        }
         if (strcmp(argv[a.i], "--with-effect") == 0 || strcmp(argv[a.i], "-o") == 0)
             ed_die("loop: %s is chosen by the loop itself", argv[a.i]);
         if (strcmp(argv[a.i], "-v") == 0 || strcmp(argv[a.i], "-q") == 0) {
@@ -278,14 +293,19 @@ int cmd_loop(int argc, char **argv)
     fill_row(&st[ns++], -1, &r, &m);
     if (write_loop_json(out, st, ns, c.sigma, &err))
         goto fail_free;
-    while (nmodel < max_effects && r.decision == ED_DIAG_CHOSEN) {
-        /* the significant candidates, best linearised BIC gain first; each is
-         * refitted, and the refit of lowest BIC (misfit / sigma^2 + p ln N)
-         * becomes the next stage: the linearisation cannot tell apart
-         * effects whose signatures the unfinished k fit blurs */
+    while (nmodel < max_effects &&
+           (r.decision == ED_DIAG_CHOSEN || (screen && r.decision == ED_DIAG_UNEXPLAINED))) {
+        /* the candidates that explain the residual, best linearised BIC gain
+         * first; each is refitted, and the refit of lowest BIC (misfit /
+         * sigma^2 + p ln N) becomes the next stage: the linearisation cannot
+         * tell apart effects whose signatures the unfinished k fit blurs.
+         * An unexplained residual is screened by refitting every candidate
+         * (a likelihood-ratio test): the linearised test at the fitted k
+         * misses an effect that k has partly absorbed. */
+        int screening = r.decision != ED_DIAG_CHOSEN;
         int order[ED_FX_COUNT], nc = 0;
         for (int i = 0; i < r.ncand; i++)
-            if (r.cand[i].significant)
+            if (r.cand[i].explains || screening)
                 order[nc++] = i;
         for (int i = 1; i < nc; i++)
             for (int j = i; j > 0 && r.cand[order[j]].bic_gain > r.cand[order[j - 1]].bic_gain;
@@ -294,10 +314,17 @@ int cmd_loop(int argc, char **argv)
                 order[j] = order[j - 1];
                 order[j - 1] = t;
             }
-        if (nc > confirm)
+        if (nc > confirm && !screening)
             nc = confirm;
+        if (screening)
+            ed_log(1, "loop: stage %d: unexplained residual: refitting all %d candidates", ns, nc);
         int best = -1;
         double best_bic = INFINITY, N = 3.0 * r.nfit;
+        int p_cur = 0;
+        for (int f = 0; f < m.nfx; f++)
+            p_cur += ed_effect_get_info(m.fx[f].id)->np;
+        double s2 = c.sigma * c.sigma, ss_cur = r.rms_fit * r.rms_fit * N;
+        double bic_cur = ss_cur / s2 + p_cur * log(N);
         ed_diag_result br;
         ed_run_model bm;
         memset(&br, 0, sizeof br);
@@ -345,6 +372,24 @@ int cmd_loop(int argc, char **argv)
             ed_log(1, "loop: stage %d: no candidate could be refitted; stopping", ns);
             break;
         }
+        /* the refit must earn its parameters (BIC), lower the held-out
+         * residual and explain the fraction --explain of the excess over
+         * the noise; otherwise the loop stops at the current model */
+        double ss_new = br.rms_fit * br.rms_fit * N, ex = ss_cur - N * s2;
+        double explained = ex > 0 ? (ss_cur - ss_new) / ex : 1;
+        if (!(best_bic < bic_cur && br.rms_heldout < r.rms_heldout && explained >= c.explain)) {
+            ed_log(1,
+                   "loop: stage %d: the best refit (%s: BIC %.6g against %.6g, held-out RMS %.4g "
+                   "against %.4g, %.0f%% of the excess explained) is not kept; stopping",
+                   ns, ed_effect_get_info(r.cand[best].id)->name, best_bic, bic_cur, br.rms_heldout,
+                   r.rms_heldout, 100 * explained);
+            size_t l = strlen(st[ns - 1].decision);
+            snprintf(st[ns - 1].decision + l, sizeof st[ns - 1].decision - l,
+                     screening ? " (no refit explains it)" : " (not confirmed by its refit)");
+            ed_diag_free(&br);
+            ed_run_model_free(&bm);
+            break;
+        }
         int id = r.cand[best].id;
         snprintf(alt, sizeof alt, "%s/stage%d-%s", out, ns, ed_effect_get_info(id)->name);
         if (rename(alt, dir) != 0) {
@@ -375,7 +420,8 @@ int cmd_loop(int argc, char **argv)
     }
     ed_diag_free(&r);
     ed_run_model_free(&m);
-    if (write_report(out, c.dataset, c.method, st, ns, c.sigma, &err))
+    if (write_loop_json(out, st, ns, c.sigma, &err) ||
+        write_report(out, c.dataset, c.method, st, ns, c.sigma, &err))
         goto fail;
     for (int s = 0; s < ns; s++) {
         char th[256];

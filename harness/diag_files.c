@@ -126,6 +126,7 @@ static json_t *diag_object(const ed_run_model *m, const ed_diag_result *r)
     json_object_set_new(root, "neighbour_correlation", ed_json_num(r->neighbour_corr));
     json_object_set_new(root, "objective", ed_json_num(r->objective));
     json_object_set_new(root, "alpha", ed_json_num(r->alpha));
+    json_object_set_new(root, "explain_min", ed_json_num(r->explain_min));
     json_object_set_new(root, "heldout_fraction", ed_json_num(m->heldout_fraction));
     json_object_set_new(root, "split_seed", json_integer((json_int_t)m->split_seed));
     /* candidates, best BIC gain first */
@@ -155,7 +156,9 @@ static json_t *diag_object(const ed_run_model *m, const ed_diag_result *r)
             r->nheldout
                 ? ed_json_num(c->dss_heldout / (r->rms_heldout * r->rms_heldout * 3 * r->nheldout))
                 : json_null());
+        json_object_set_new(e, "excess_explained", ed_json_num(c->excess_explained));
         json_object_set_new(e, "significant", json_boolean(c->significant));
+        json_object_set_new(e, "explains", json_boolean(c->explains));
         json_array_append_new(ca, e);
     }
     json_object_set_new(root, "candidates", ca);

@@ -28,8 +28,8 @@ void ed_run_model_free(ed_run_model *m);
 int ed_diag_write(const char *run, const ed_run_model *m, const ed_diag_result *r, ed_err *err);
 /* Loads RUN, diagnoses it (sigma: noise if > 0, else problem.json's if
  * declared, else estimated) and writes the files (harness/cmd_diagnose.c). */
-int ed_diagnose_run(const char *run, double alpha, double noise, ed_diag_result *res,
-                    ed_run_model *m, ed_err *err);
+int ed_diagnose_run(const char *run, double alpha, double explain_min, double noise,
+                    ed_diag_result *res, ed_run_model *m, ed_err *err);
 
 /* The JSON text of a diagnosis (malloc'd). */
 char *ed_diag_json(const ed_run_model *m, const ed_diag_result *r);

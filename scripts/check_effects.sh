@@ -1,13 +1,16 @@
 #!/usr/bin/env bash
 # The discrepancy loop's acceptance matrix (make check-effects): for each
-# effect, a small teddy with noise and that effect injected; loop names it,
-# the held-out RMS after the refit is <= 1.5 x noise, and theta is within
-# 20%. Then clean data (noise only) for 5 seeds: diagnose says "no
-# significant effect". Writes results/effects/table.md.
+# case, a small teddy with noise and the case's effects injected, a loop,
+# and a score (scripts/effects_score.py): the loop names the injected
+# effects, the held-out RMS after the refit is <= 1.5 x noise and theta is
+# within 20%; for an effect outside the library (layers) it claims nothing
+# and calls the residual unexplained. Then clean data (noise only) for 5
+# seeds: diagnose says "no significant effect". Writes
+# results/effects/table.md.
 #   bash scripts/check_effects.sh EDBENCH [OUTDIR]
 # Env: EFFECTS_DATA (default "teddy --tets 1000 --samples 3"), EFFECTS_NOISE
-# (1e-4), EFFECTS_ITERS (400), EFFECTS (the list; NAME or NAME=VALUE),
-# EFFECTS_CLEAN_SEEDS ("1 2 3 4 5").
+# (1e-4), EFFECTS_ITERS (400), EFFECTS (the case labels to run, default
+# all), EFFECTS_CLEAN_SEEDS ("1 2 3 4 5").
 set -u
 ED=$1
 OUT=${2:-results/effects}
@@ -15,23 +18,44 @@ read -r -a DATA <<<"${EFFECTS_DATA:-teddy --tets 1000 --samples 3}"
 NOISE=${EFFECTS_NOISE:-1e-4}
 IT=${EFFECTS_ITERS:-400}
 HERE=$(cd "$(dirname "$0")" && pwd)
+# label | generate arguments | loop arguments. Compliance needs springs
+# that are not a thousand times stiffer than the cells they hold, and the
+# Mooney-Rivlin term strains beyond the small-strain range where it equals
+# neo-Hookean (docs/effects.md, Identifiability).
+CASES=(
+    "gravity|--effect gravity|"
+    "frame|--effect frame|"
+    "compliance|--effect compliance --spring-scale 0.01|"
+    "patch|--effect patch --load-scale 2.5|"
+    "mooney|--effect mooney --load-scale 2.5|"
+    "sag|--effect sag|"
+    "gravity+frame|--effect gravity --effect frame|--max-effects 3"
+    "layers|--effect layers|"
+)
 mkdir -p "$OUT"
 T="$OUT/table.md"
 {
-    echo "Dataset: \`generate ${DATA[*]} --noise $NOISE --effect NAME\`; \`loop --method type1-exact --lbfgs --iters $IT\`."
+    echo "Dataset: \`generate ${DATA[*]} --noise $NOISE\` with the case's arguments; \`loop --method type1-exact --lbfgs --iters $IT\`."
     echo
-    echo "| injected | chosen | held-out RMS / noise before | after | theta estimated | theta injected | theta rel. error | named | RMS <= 1.5 noise | theta within 20% |"
-    echo "|---|---|---|---|---|---|---|---|---|---|"
+    echo "| injected | chosen | stage-0 diagnosis | held-out RMS / noise before | after | theta estimated | theta injected | theta rel. error | checks |"
+    echo "|---|---|---|---|---|---|---|---|---|"
 } >"$T.tmp"
 fails=0
-for fx in ${EFFECTS:-gravity frame compliance patch mooney sag}; do
-    "$ED" generate "${DATA[@]}" --noise "$NOISE" --effect "$fx" -o "$OUT/data-${fx%%=*}" --force -q || exit 1
+for case in "${CASES[@]}"; do
+    IFS='|' read -r label gargs largs <<<"$case"
+    if [ -n "${EFFECTS:-}" ] && ! [[ " $EFFECTS " == *" $label "* ]]; then
+        continue
+    fi
+    d=$OUT/data-$label
+    # shellcheck disable=SC2086
+    "$ED" generate "${DATA[@]}" --noise "$NOISE" $gargs -o "$d" --force -q || exit 1
     t0=$(date +%s)
-    "$ED" loop "$OUT/data-${fx%%=*}" --method type1-exact --lbfgs --iters "$IT" -o "$OUT/loop-${fx%%=*}" --force -q \
-        >"$OUT/loop-${fx%%=*}.log" 2>&1 || { echo "check-effects: loop $fx failed" >&2; fails=$((fails + 1)); continue; }
-    python3 "$HERE/effects_score.py" "$OUT/loop-${fx%%=*}" "$OUT/data-${fx%%=*}" --md >>"$T.tmp" || fails=$((fails + 1))
-    python3 "$HERE/effects_score.py" "$OUT/loop-${fx%%=*}" "$OUT/data-${fx%%=*}"
-    echo "check-effects: $fx: $(($(date +%s) - t0)) s"
+    # shellcheck disable=SC2086
+    "$ED" loop "$d" --method type1-exact --lbfgs --iters "$IT" $largs -o "$OUT/loop-$label" --force -q \
+        >"$OUT/loop-$label.log" 2>&1 || { echo "check-effects: loop $label failed" >&2; fails=$((fails + 1)); continue; }
+    python3 "$HERE/effects_score.py" "$OUT/loop-$label" "$d" --md >>"$T.tmp" || fails=$((fails + 1))
+    python3 "$HERE/effects_score.py" "$OUT/loop-$label" "$d"
+    echo "check-effects: $label: $(($(date +%s) - t0)) s"
 done
 echo >>"$T.tmp"
 clean=0

@@ -73,12 +73,13 @@ void ed_diag_free(ed_diag_result *res)
 }
 
 int ed_diagnose(const ed_dataset *declared, const ed_sample *heldout, const ed_effect *fx_in,
-                int nfx, const double *k, double noise, double alpha, ed_diag_result *res,
-                ed_err *err)
+                int nfx, const double *k, double noise, double alpha, double explain_min,
+                ed_diag_result *res, ed_err *err)
 {
     memset(res, 0, sizeof *res);
     res->chosen = -1;
     res->alpha = alpha;
+    res->explain_min = explain_min;
     int J = declared->nsamples, rc = -1;
     res->nfit = count_markers(declared->samples, J);
     res->nheldout = count_markers(heldout, J);
@@ -184,10 +185,21 @@ int ed_diagnose(const ed_dataset *declared, const ed_sample *heldout, const ed_e
         cd->bic_gain = cd->stat - cd->np * log(nf3 > 1 ? nf3 : 2);
         cd->significant = cd->pvalue < alpha / (ncand > 0 ? ncand : 1) && cd->bic_gain > 0 &&
                           (nh3 == 0 || cd->dss_heldout > 0);
-        ed_log(1, "diagnose: %-10s stat %.4g (p = %.3g), BIC gain %.4g, held-out reduction %.3g%s",
+        /* how much of the residual beyond the noise it accounts for: a
+         * significant effect can still explain a sliver of a residual that
+         * something outside the library makes */
+        double ex = ss_fit - s2 * nf3;
+        cd->excess_explained = ex > 0 ? cd->dss_fit / ex : 1;
+        cd->explains = cd->significant && cd->excess_explained >= explain_min;
+        ed_log(1,
+               "diagnose: %-10s stat %.4g (p = %.3g), BIC gain %.4g, held-out reduction %.3g, "
+               "excess explained %.3g%s",
                ed_effect_get_info(id)->name, cd->stat, cd->pvalue, cd->bic_gain,
-               ss_ho > 0 ? cd->dss_heldout / ss_ho : 0, cd->significant ? "  significant" : "");
-        if (cd->significant && cd->bic_gain > best) {
+               ss_ho > 0 ? cd->dss_heldout / ss_ho : 0, cd->excess_explained,
+               cd->explains      ? "  explains"
+               : cd->significant ? "  significant (partial)"
+                                 : "");
+        if (cd->explains && cd->bic_gain > best) {
             best = cd->bic_gain;
             res->chosen = res->ncand - 1;
             for (int l = 0; l < nf3; l++) {
@@ -199,12 +211,14 @@ int ed_diagnose(const ed_dataset *declared, const ed_sample *heldout, const ed_e
         }
     }
     /* "structured": more than noise (a chi-square excess of 4 standard
-     * deviations when sigma is declared), and spatially smooth */
+     * deviations when sigma is declared), and spatially smooth, or so large
+     * (RMS above twice the noise) that it is not noise whatever its shape.
+     * An unfinished fit leaves a small rough excess, which is not claimed. */
     int excess =
         res->noise_declared ? res->chi2_ratio > 1 + 4 * sqrt(2.0 / (nf3 > 0 ? nf3 : 1)) : 1;
     if (res->chosen >= 0)
         res->decision = ED_DIAG_CHOSEN;
-    else if (excess && res->neighbour_corr > 0.3)
+    else if (excess && (res->neighbour_corr > 0.3 || (res->noise_declared && res->chi2_ratio > 4)))
         res->decision = ED_DIAG_UNEXPLAINED;
     else
         res->decision = ED_DIAG_NONE;

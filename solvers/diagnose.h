@@ -6,7 +6,11 @@
  * is chi-square with p degrees of freedom. An effect is significant when
  * its p-value is below alpha / (number of candidates), its BIC gain
  * dSS/sigma^2 - p ln(N) is positive and it also lowers the held-out
- * residual; the significant effect of largest BIC gain is chosen. */
+ * residual; it explains the residual when its dSS is at least the fraction
+ * explain_min of the excess |r|^2 - N sigma^2 over the noise. The
+ * significant effect that explains the residual and has the largest BIC
+ * gain is chosen; a significant one that explains only a small part of a
+ * large residual is not claimed. */
 #ifndef ED_DIAGNOSE_H
 #define ED_DIAGNOSE_H
 
@@ -17,7 +21,9 @@ typedef struct {
     double theta[ED_EFFECT_MAXP]; /* linearised estimate */
     double dss_fit, dss_heldout;  /* reductions of the squared residual */
     double stat, pvalue, bic_gain;
-    int significant;
+    double excess_explained; /* dss_fit / (|r|^2 - N sigma^2); 1 when there is no excess */
+    int significant;         /* statistically */
+    int explains;            /* significant and excess_explained >= explain_min */
 } ed_diag_candidate;
 
 enum { ED_DIAG_NONE = 0, ED_DIAG_CHOSEN = 1, ED_DIAG_UNEXPLAINED = 2 };
@@ -34,7 +40,7 @@ typedef struct {
     ed_diag_candidate cand[ED_FX_COUNT];
     int chosen; /* index into cand, or -1 */
     int decision;
-    double alpha;
+    double alpha, explain_min;
     double *r_fit, *r_heldout; /* residuals, 3 per marker (sample after sample) */
     double *signature;         /* the chosen effect's predicted residual change on the fit set */
 } ed_diag_result;
@@ -43,7 +49,8 @@ typedef struct {
  * held-out markers per sample (may hold none); fx: the effects already in
  * the model (nfx); noise: the declared sigma, or <= 0 to estimate it. */
 int ed_diagnose(const ed_dataset *declared, const ed_sample *heldout, const ed_effect *fx, int nfx,
-                const double *k, double noise, double alpha, ed_diag_result *res, ed_err *err);
+                const double *k, double noise, double alpha, double explain_min,
+                ed_diag_result *res, ed_err *err);
 void ed_diag_free(ed_diag_result *res);
 const char *ed_diag_decision_text(const ed_diag_result *res);
 
