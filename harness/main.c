@@ -1,4 +1,5 @@
 /* edbench: elastic parameter optimization harness. */
+#include <omp.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -40,6 +41,12 @@ int main(int argc, char **argv)
         execv(self, argv);
         /* if exec is impossible, carry on with the default policy */
     }
+    /* One level of parallelism: samples in parallel, or the tets of one
+     * sample, never both. CHOLMOD's supernodal loops ask for threads of
+     * their own; nested in a sample loop, libgomp made a new team for every
+     * factorization (some 4000 thread creations per outer iteration on the
+     * 1000-tet teddy, half the CPU time in the kernel). */
+    omp_set_max_active_levels(1);
     if (argc < 2 || strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0) {
         fputs(usage, argc < 2 ? stderr : stdout);
         return argc < 2 ? 2 : 0;

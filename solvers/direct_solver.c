@@ -164,11 +164,19 @@ int ed_direct_factorize(ed_direct_ctx *ctx, ed_direct_factor *f, const double *v
     }
     cholmod_sparse A = wrap_upper(ctx->pattern, vals);
     /* CHOLMOD's own OpenMP loops run slower than one thread on these
-     * problems (measured 0.44 vs 0.07 s per teddy factorization on 2 cores) */
-    int omp_threads = omp_get_max_threads();
-    omp_set_num_threads(1);
+     * problems (measured 0.44 vs 0.07 s per teddy factorization on 2
+     * cores). They ask for a fixed thread count, so omp_set_num_threads
+     * does not hold them, and with OMP_NUM_THREADS=1 libgomp created and
+     * ended their team at every call (6x slower fits, a third of the time
+     * in the kernel). Inside the samples' parallel loop they are nested
+     * and run on one thread (main: one active level); outside, no level
+     * may be active while CHOLMOD runs. */
+    int outside = omp_get_active_level() == 0, levels = omp_get_max_active_levels();
+    if (outside)
+        omp_set_max_active_levels(0);
     cholmod_factorize(&A, f->L, cm);
-    omp_set_num_threads(omp_threads);
+    if (outside)
+        omp_set_max_active_levels(levels);
     if (cm->status == CHOLMOD_OK && f->L->minor == f->L->n) {
         f->mode = 1;
         f->factor_s = ed_now() - t0;
