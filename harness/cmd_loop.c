@@ -28,7 +28,7 @@ static const char *help =
     "  --confirm N       refit the N best candidates that explain the residual and\n"
     "                    keep the refit of lowest BIC (default 3)\n"
     "  --screen on|off   when the residual is unexplained, refit every candidate\n"
-    "                    (default on)\n"
+    "                    (default on; only with a declared or given noise)\n"
     "A refit is kept only when it lowers the BIC and the held-out residual and\n"
     "explains the fraction --explain of the excess over the noise.\n"
     "  --noise S         marker noise sigma (default: declared, else estimated)\n"
@@ -40,7 +40,8 @@ static const char *help =
 typedef struct {
     int effect; /* id added at this stage, -1 for stage 0 */
     double theta[ED_EFFECT_MAXP];
-    double rms_fit, rms_heldout, k_rel_err, noise;
+    double rms_fit, rms_heldout, k_rel_err, noise; /* noise: the sigma this stage used */
+    int noise_declared;
     char decision[128];
 } stage_row;
 
@@ -60,6 +61,7 @@ static int write_loop_json(const char *dir, const stage_row *st, int ns, double 
         json_object_set_new(o, "rms_fit", ed_json_num(st[s].rms_fit));
         json_object_set_new(o, "rms_heldout", ed_json_num(st[s].rms_heldout));
         json_object_set_new(o, "k_rel_err", ed_json_num(st[s].k_rel_err));
+        json_object_set_new(o, "noise", ed_json_num(st[s].noise));
         json_object_set_new(o, "decision", json_string(st[s].decision));
         json_array_append_new(sa, o);
         if (st[s].effect >= 0)
@@ -106,7 +108,7 @@ static int write_report(const char *dir, const char *dataset, const char *method
         return ed_errf(err, "%s: cannot write", path);
     fprintf(f, "# stage rms_fit rms_heldout noise label\n");
     for (int s = 0; s < ns; s++)
-        fprintf(f, "%d %.9g %.9g %.9g \"%s\"\n", s, st[s].rms_fit, st[s].rms_heldout, noise,
+        fprintf(f, "%d %.9g %.9g %.9g \"%s\"\n", s, st[s].rms_fit, st[s].rms_heldout, st[s].noise,
                 st[s].effect >= 0 ? ed_effect_get_info(st[s].effect)->name : "declared");
     fclose(f);
     snprintf(path, sizeof path, "%s/loop.gp", dir);
@@ -127,16 +129,29 @@ static int write_report(const char *dir, const char *dataset, const char *method
     ed_atomic_file af;
     if (ed_atomic_open(&af, path, err))
         return -1;
-    fprintf(af.f, "# Discrepancy loop\n\nDataset `%s`, method `%s`, marker noise %.4g.\n\n",
+    if (st[ns - 1].noise_declared)
+        fprintf(
+            af.f,
+            "# Discrepancy loop\n\nDataset `%s`, method `%s`, marker noise %.4g (declared).\n\n",
+            dataset, method, noise);
+    else
+        fprintf(
+            af.f,
+            "# Discrepancy loop\n\nDataset `%s`, method `%s`. The marker noise is not declared: "
+            "each stage estimates it as its held-out RMS (an upper bound); the last stage's "
+            "estimate is %.4g.\n\n",
             dataset, method, noise);
     fprintf(af.f, "| stage | effect added | theta estimated | fit-set RMS | held-out RMS | "
                   "k_rel_err | diagnosis |\n|---|---|---|---|---|---|---|\n");
     for (int s = 0; s < ns; s++) {
         char th[256];
         theta_str(&st[s], th, sizeof th);
-        fprintf(af.f, "| %d | %s | %s | %.4g | %.4g | %.4f | %s |\n", s,
+        char ke[32] = "-"; /* no truth/ */
+        if (isfinite(st[s].k_rel_err))
+            snprintf(ke, sizeof ke, "%.4f", st[s].k_rel_err);
+        fprintf(af.f, "| %d | %s | %s | %.4g | %.4g | %s | %s |\n", s,
                 st[s].effect >= 0 ? ed_effect_get_info(st[s].effect)->name : "(declared model)", th,
-                st[s].rms_fit, st[s].rms_heldout, st[s].k_rel_err, st[s].decision);
+                st[s].rms_fit, st[s].rms_heldout, ke, st[s].decision);
     }
     fprintf(af.f, "\nRMS is per marker coordinate. ![residual per stage](loop.png)\n");
     return ed_atomic_commit(&af, err);
@@ -212,6 +227,8 @@ static void fill_row(stage_row *row, int effect, const ed_diag_result *r, const 
             memcpy(row->theta, m->fx[f].theta, sizeof row->theta);
     row->rms_fit = r->rms_fit;
     row->rms_heldout = r->rms_heldout;
+    row->noise = r->noise;
+    row->noise_declared = r->noise_declared;
     row->k_rel_err = m->k_rel_err;
     snprintf(row->decision, sizeof row->decision, "%s", ed_diag_decision_text(r));
 }
@@ -289,10 +306,22 @@ int cmd_loop(int argc, char **argv)
     ed_log(1, "loop: stage 0: fit of the declared model");
     if (fit_and_diagnose(&c, dir, model, 0, &r, &m, &err))
         goto fail;
-    c.sigma = r.noise;
+    /* a declared sigma holds for every stage; an estimated one (the
+     * held-out RMS, an upper bound) is re-estimated at each stage, as the
+     * effects added take their part out of the held-out residual */
+    if (r.noise_declared)
+        c.sigma = r.noise;
     fill_row(&st[ns++], -1, &r, &m);
-    if (write_loop_json(out, st, ns, c.sigma, &err))
+    if (write_loop_json(out, st, ns, r.noise, &err))
         goto fail_free;
+    /* the screen's likelihood ratio needs a known sigma: with an estimated
+     * one (the held-out RMS) any refit that converges a little further
+     * would pass */
+    if (screen && !r.noise_declared) {
+        ed_log(1, "loop: the marker noise is not declared: an unexplained residual is not "
+                  "screened by refits (give --noise S to screen)");
+        screen = 0;
+    }
     while (nmodel < max_effects &&
            (r.decision == ED_DIAG_CHOSEN || (screen && r.decision == ED_DIAG_UNEXPLAINED))) {
         /* the candidates that explain the residual, best linearised BIC gain
@@ -323,7 +352,7 @@ int cmd_loop(int argc, char **argv)
         int p_cur = 0;
         for (int f = 0; f < m.nfx; f++)
             p_cur += ed_effect_get_info(m.fx[f].id)->np;
-        double s2 = c.sigma * c.sigma, ss_cur = r.rms_fit * r.rms_fit * N;
+        double sig = r.noise, s2 = sig * sig, ss_cur = r.rms_fit * r.rms_fit * N;
         double bic_cur = ss_cur / s2 + p_cur * log(N);
         ed_diag_result br;
         ed_run_model bm;
@@ -351,7 +380,7 @@ int cmd_loop(int argc, char **argv)
             int p = 0;
             for (int f = 0; f < tm.nfx; f++)
                 p += ed_effect_get_info(tm.fx[f].id)->np;
-            double bic = tr.rms_fit * tr.rms_fit * N / (c.sigma * c.sigma) + p * log(N);
+            double bic = tr.rms_fit * tr.rms_fit * N / s2 + p * log(N);
             ed_log(1, "loop: stage %d: %s: RMS fit %.4g, held out %.4g, BIC %.6g", ns, name,
                    tr.rms_fit, tr.rms_heldout, bic);
             if (bic < best_bic) {
@@ -413,15 +442,16 @@ int cmd_loop(int argc, char **argv)
         ed_log(1,
                "loop: stage %d: %s added; RMS fit %.4g, held out %.4g (noise %.4g); "
                "diagnosis: %s",
-               ns - 1, ed_effect_get_info(id)->name, r.rms_fit, r.rms_heldout, c.sigma,
+               ns - 1, ed_effect_get_info(id)->name, r.rms_fit, r.rms_heldout, r.noise,
                st[ns - 1].decision);
-        if (write_loop_json(out, st, ns, c.sigma, &err))
+        if (write_loop_json(out, st, ns, r.noise, &err))
             goto fail_free;
     }
+    double sigma_final = r.noise;
     ed_diag_free(&r);
     ed_run_model_free(&m);
-    if (write_loop_json(out, st, ns, c.sigma, &err) ||
-        write_report(out, c.dataset, c.method, st, ns, c.sigma, &err))
+    if (write_loop_json(out, st, ns, sigma_final, &err) ||
+        write_report(out, c.dataset, c.method, st, ns, sigma_final, &err))
         goto fail;
     for (int s = 0; s < ns; s++) {
         char th[256];

@@ -9,14 +9,15 @@
 # results/effects/table.md.
 #   bash scripts/check_effects.sh EDBENCH [OUTDIR]
 # Env: EFFECTS_DATA (default "teddy --tets 1000 --samples 3"), EFFECTS_NOISE
-# (1e-4), EFFECTS_ITERS (400), EFFECTS (the case labels to run, default
-# all), EFFECTS_CLEAN_SEEDS ("1 2 3 4 5").
+# (1e-4), EFFECTS_ITERS (800), EFFECTS (the case labels to run, default
+# all), EFFECTS_CLEAN_SEEDS ("1 2 3 4 5"), EFFECTS_JOBS (cases run at once,
+# default 1).
 set -u
 ED=$1
 OUT=${2:-results/effects}
 read -r -a DATA <<<"${EFFECTS_DATA:-teddy --tets 1000 --samples 3}"
 NOISE=${EFFECTS_NOISE:-1e-4}
-IT=${EFFECTS_ITERS:-400}
+IT=${EFFECTS_ITERS:-800}
 HERE=$(cd "$(dirname "$0")" && pwd)
 # label | generate arguments | loop arguments. Compliance needs springs
 # that are not a thousand times stiffer than the cells they hold, and the
@@ -40,31 +41,59 @@ T="$OUT/table.md"
     echo "| injected | chosen | stage-0 diagnosis | held-out RMS / noise before | after | theta estimated | theta injected | theta rel. error | checks |"
     echo "|---|---|---|---|---|---|---|---|---|"
 } >"$T.tmp"
-fails=0
+# each case: generate and loop (EFFECTS_JOBS cases at a time, one thread
+# each when more than one), then the scores in the table's order
+export OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1} # small fits: BLAS threads only spin
+JOBS=${EFFECTS_JOBS:-1}
+[ "$JOBS" -gt 1 ] && export OMP_NUM_THREADS=1
+run_case() { # label gargs largs
+    local d=$OUT/data-$1 t0
+    t0=$(date +%s)
+    rm -rf "$OUT/loop-$1"
+    # shellcheck disable=SC2086
+    "$ED" generate "${DATA[@]}" --noise "$NOISE" $2 -o "$d" --force -q || return 1
+    # shellcheck disable=SC2086
+    "$ED" loop "$d" --method type1-exact --lbfgs --iters "$IT" $3 -o "$OUT/loop-$1" --force -q \
+        >"$OUT/loop-$1.log" 2>&1 || return 1
+    echo "check-effects: $1: $(($(date +%s) - t0)) s"
+}
+labels=()
 for case in "${CASES[@]}"; do
     IFS='|' read -r label gargs largs <<<"$case"
     if [ -n "${EFFECTS:-}" ] && ! [[ " $EFFECTS " == *" $label "* ]]; then
         continue
     fi
-    d=$OUT/data-$label
-    # shellcheck disable=SC2086
-    "$ED" generate "${DATA[@]}" --noise "$NOISE" $gargs -o "$d" --force -q || exit 1
-    t0=$(date +%s)
-    # shellcheck disable=SC2086
-    "$ED" loop "$d" --method type1-exact --lbfgs --iters "$IT" $largs -o "$OUT/loop-$label" --force -q \
-        >"$OUT/loop-$label.log" 2>&1 || { echo "check-effects: loop $label failed" >&2; fails=$((fails + 1)); continue; }
-    python3 "$HERE/effects_score.py" "$OUT/loop-$label" "$d" --md >>"$T.tmp" || fails=$((fails + 1))
-    python3 "$HERE/effects_score.py" "$OUT/loop-$label" "$d"
-    echo "check-effects: $label: $(($(date +%s) - t0)) s"
+    labels+=("$label")
+    while [ "$(jobs -rp | wc -l)" -ge "$JOBS" ]; do wait -n; done
+    { run_case "$label" "$gargs" "$largs" || echo "check-effects: $label failed" >&2; } &
+done
+wait
+fails=0
+for label in "${labels[@]}"; do
+    if [ ! -f "$OUT/loop-$label/loop.json" ]; then
+        fails=$((fails + 1))
+        continue
+    fi
+    python3 "$HERE/effects_score.py" "$OUT/loop-$label" "$OUT/data-$label" --md >>"$T.tmp" || fails=$((fails + 1))
+    python3 "$HERE/effects_score.py" "$OUT/loop-$label" "$OUT/data-$label"
 done
 echo >>"$T.tmp"
+clean_seed() {
+    rm -f "$OUT/clean-$1.decision"
+    "$ED" generate "${DATA[@]}" --noise "$NOISE" --seed "$1" -o "$OUT/clean-$1" --force -q || return 1
+    "$ED" fit "$OUT/clean-$1" --method type1-exact --lbfgs --iters "$IT" --heldout 0.2 \
+        -o "$OUT/clean-$1-run" --force -q || return 1
+    "$ED" diagnose "$OUT/clean-$1-run" -q | sed -n 's/^decision: //p' >"$OUT/clean-$1.decision"
+}
+for seed in ${EFFECTS_CLEAN_SEEDS-1 2 3 4 5}; do
+    while [ "$(jobs -rp | wc -l)" -ge "$JOBS" ]; do wait -n; done
+    clean_seed "$seed" &
+done
+wait
 clean=0
 for seed in ${EFFECTS_CLEAN_SEEDS-1 2 3 4 5}; do
-    "$ED" generate "${DATA[@]}" --noise "$NOISE" --seed "$seed" -o "$OUT/clean-$seed" --force -q || exit 1
-    "$ED" fit "$OUT/clean-$seed" --method type1-exact --lbfgs --iters "$IT" --heldout 0.2 \
-        -o "$OUT/clean-$seed-run" --force -q || exit 1
-    d=$("$ED" diagnose "$OUT/clean-$seed-run" -q | sed -n 's/^decision: //p')
-    echo "check-effects: clean seed $seed: $d"
+    d=$(cat "$OUT/clean-$seed.decision" 2>/dev/null)
+    echo "check-effects: clean seed $seed: ${d:-(failed)}"
     [ "$d" = "no significant effect" ] && clean=$((clean + 1))
 done
 echo "Clean data (noise only): \"no significant effect\" in $clean of $(echo ${EFFECTS_CLEAN_SEEDS-1 2 3 4 5} | wc -w) seeds." >>"$T.tmp"
