@@ -25,8 +25,8 @@ static const char *help =
     "  --alpha A         significance level of the diagnosis (default 1e-3)\n"
     "  --explain F       claim an effect only when it explains the fraction F of\n"
     "                    the residual beyond the noise (default 0.5)\n"
-    "  --confirm N       refit the N best candidates that explain the residual and\n"
-    "                    keep the refit of lowest BIC (default 3)\n"
+    "  --confirm N       when an effect is chosen, refit the N best significant\n"
+    "                    candidates and keep the refit of lowest BIC (default 3)\n"
     "  --screen on|off   when the residual is unexplained, refit every candidate\n"
     "                    (default on; only with a declared or given noise)\n"
     "A refit is kept only when it lowers the BIC and the held-out residual and\n"
@@ -324,17 +324,18 @@ int cmd_loop(int argc, char **argv)
     }
     while (nmodel < max_effects &&
            (r.decision == ED_DIAG_CHOSEN || (screen && r.decision == ED_DIAG_UNEXPLAINED))) {
-        /* the candidates that explain the residual, best linearised BIC gain
-         * first; each is refitted, and the refit of lowest BIC (misfit /
-         * sigma^2 + p ln N) becomes the next stage: the linearisation cannot
-         * tell apart effects whose signatures the unfinished k fit blurs.
+        /* the significant candidates (one of them explains the residual),
+         * best linearised BIC gain first; each is refitted, and the refit of
+         * lowest BIC (misfit / sigma^2 + p ln N) becomes the next stage: the
+         * linearisation cannot tell apart effects whose signatures the
+         * unfinished k fit blurs, and under-credits what k has absorbed.
          * An unexplained residual is screened by refitting every candidate
          * (a likelihood-ratio test): the linearised test at the fitted k
          * misses an effect that k has partly absorbed. */
         int screening = r.decision != ED_DIAG_CHOSEN;
         int order[ED_FX_COUNT], nc = 0;
         for (int i = 0; i < r.ncand; i++)
-            if (r.cand[i].explains || screening)
+            if (r.cand[i].significant || screening)
                 order[nc++] = i;
         for (int i = 1; i < nc; i++)
             for (int j = i; j > 0 && r.cand[order[j]].bic_gain > r.cand[order[j - 1]].bic_gain;
