@@ -207,16 +207,18 @@ static int fit_and_diagnose(const loop_cfg *c, const char *dir, const ed_effect 
 }
 
 /* A linearised estimate can leave an effect's physical range: start the
- * refit inside it. */
-static void clamp_start(ed_effect *e)
+ * refit inside it. A contact patch smaller than the distance to the
+ * nearest surface vertex spreads nothing, and the misfit is flat in its
+ * radius there: start it at one mean surface edge at least. */
+static void clamp_start(ed_effect *e, const ed_mesh *mesh)
 {
     double *t = e->theta;
     if (e->id == ED_FX_MOONEY)
         t[0] = t[0] < 0 ? 0.05 : t[0] > 0.9 ? 0.9 : t[0];
     else if (e->id == ED_FX_COMPLIANCE && !(t[0] > 0.1))
         t[0] = 1;
-    else if (e->id == ED_FX_PATCH && !(t[0] >= 0))
-        t[0] = 0;
+    else if (e->id == ED_FX_PATCH && !(t[0] >= ed_mesh_mean_surface_edge(mesh)))
+        t[0] = ed_mesh_mean_surface_edge(mesh);
 }
 
 static void fill_row(stage_row *row, int effect, const ed_diag_result *r, const ed_run_model *m)
@@ -366,7 +368,7 @@ int cmd_loop(int argc, char **argv)
             memset(&model[nmodel], 0, sizeof model[nmodel]);
             model[nmodel].id = cd->id;
             memcpy(model[nmodel].theta, cd->theta, sizeof model[nmodel].theta);
-            clamp_start(&model[nmodel]);
+            clamp_start(&model[nmodel], &m.ds.mesh);
             snprintf(alt, sizeof alt, "%s/stage%d-%s", out, ns, name);
             ed_log(1, "loop: stage %d: refit with %s (candidate %d of %d)", ns, name, i + 1, nc);
             ed_diag_result tr;
