@@ -212,13 +212,13 @@ static int fit_and_diagnose(const loop_cfg *c, const char *dir, const ed_effect 
  * radius there: start it at one mean surface edge at least. */
 static void clamp_start(ed_effect *e, const ed_mesh *mesh)
 {
-    double *t = e->theta;
+    double *t = e->theta, edge = ed_mesh_mean_surface_edge(mesh);
     if (e->id == ED_FX_MOONEY)
         t[0] = t[0] < 0 ? 0.05 : t[0] > 0.9 ? 0.9 : t[0];
     else if (e->id == ED_FX_COMPLIANCE && !(t[0] > 0.1))
         t[0] = 1;
-    else if (e->id == ED_FX_PATCH && !(t[0] >= ed_mesh_mean_surface_edge(mesh)))
-        t[0] = ed_mesh_mean_surface_edge(mesh);
+    else if (e->id == ED_FX_PATCH && !(t[0] >= edge))
+        t[0] = edge;
 }
 
 static void fill_row(stage_row *row, int effect, const ed_diag_result *r, const ed_run_model *m)
@@ -246,6 +246,7 @@ int cmd_loop(int argc, char **argv)
     loop_cfg c = {.dataset = argv[1], .alpha = 1e-3, .explain = 0.5, .sigma = -1};
     const char *out = NULL;
     int max_effects = 3, force = 0, confirm = 3, screen = 1;
+    const char *screen_arg = NULL;
     double heldout = 0.2;
     unsigned long seed = 1;
     c.fwd = malloc(sizeof(char *) * (size_t)(argc + 1));
@@ -266,14 +267,8 @@ int cmd_loop(int argc, char **argv)
             continue;
         if (ed_arg_set(&a, "--force", &force))
             continue;
-        if (strcmp(argv[a.i], "--screen") == 0 && a.i + 1 < argc) {
-            const char *v = argv[a.i + 1];
-            if (strcmp(v, "on") && strcmp(v, "off"))
-                ed_die("loop: --screen: expected on or off, got '%s'", v);
-            screen = strcmp(v, "on") == 0;
-            a.i += 2;
+        if (ed_arg_str(&a, "--screen", &screen_arg))
             continue;
-        }
         if (strcmp(argv[a.i], "--with-effect") == 0 || strcmp(argv[a.i], "-o") == 0)
             ed_die("loop: %s is chosen by the loop itself", argv[a.i]);
         if (strcmp(argv[a.i], "-v") == 0 || strcmp(argv[a.i], "-q") == 0) {
@@ -281,6 +276,11 @@ int cmd_loop(int argc, char **argv)
             a.i--;
         }
         c.fwd[c.nfwd++] = argv[a.i++];
+    }
+    if (screen_arg) {
+        if (strcmp(screen_arg, "on") && strcmp(screen_arg, "off"))
+            ed_die("loop: --screen expects on or off, got '%s'", screen_arg);
+        screen = strcmp(screen_arg, "on") == 0;
     }
     if (!c.method)
         ed_die("loop: --method M is required (see 'edbench fit --help')");

@@ -142,7 +142,7 @@ int ed_diagnose(const ed_dataset *declared, const ed_sample *heldout, const ed_e
             have |= fx[f].id == id;
         ncand += !have;
     }
-    double best = -INFINITY;
+    double best = -INFINITY, ex = ss_fit - s2 * nf3; /* the excess over the noise */
     for (int id = 0; id < ED_FX_COUNT; id++) {
         int have = 0;
         for (int f = 0; f < nfx; f++)
@@ -188,7 +188,6 @@ int ed_diagnose(const ed_dataset *declared, const ed_sample *heldout, const ed_e
         /* how much of the residual beyond the noise it accounts for: a
          * significant effect can still explain a sliver of a residual that
          * something outside the library makes */
-        double ex = ss_fit - s2 * nf3;
         cd->excess_explained = ex > 0 ? cd->dss_fit / ex : 1;
         cd->explains = cd->significant && cd->excess_explained >= explain_min;
         ed_log(1,

@@ -160,6 +160,19 @@ out:
     return rc;
 }
 
+/* The sag fields at the current k and theta (their secant depends on both). */
+static int refresh_sag_fields(const ed_dataset *declared, ed_effect *fx, int nfx, const double *k,
+                              ed_err *err)
+{
+    for (int f = 0; f < nfx; f++)
+        if (fx[f].id == ED_FX_SAG) {
+            ed_effect_free(&fx[f]);
+            if (ed_effect_prepare_sag_secant(&fx[f], declared, k, fx[f].theta[0], err))
+                return -1;
+        }
+    return 0;
+}
+
 /* ---- joint L-BFGS over (k, theta) with exact solves --------------------- */
 
 typedef struct {
@@ -412,12 +425,8 @@ int ed_fit_with_effects(const ed_dataset *declared, ed_effect *fx, int nfx, cons
         ed_fit_result first;
         memset(&first, 0, sizeof first);
         for (int pass = 0; pass < passes; pass++) {
-            for (int f = 0; f < nfx; f++)
-                if (fx[f].id == ED_FX_SAG) {
-                    ed_effect_free(&fx[f]);
-                    if (ed_effect_prepare_sag_secant(&fx[f], declared, k, fx[f].theta[0], err))
-                        return -1;
-                }
+            if (refresh_sag_fields(declared, fx, nfx, k, err))
+                return -1;
             ed_log(1, "effects: joint L-BFGS over k and %d effect parameters (exact solves)%s", P,
                    passes > 1 ? ", sag field recomputed" : "");
             jr.round = pass;
@@ -439,12 +448,8 @@ int ed_fit_with_effects(const ed_dataset *declared, ed_effect *fx, int nfx, cons
     memset(&first, 0, sizeof first);
     double t0 = ed_now();
     for (int round = 0; round < rounds; round++) {
-        for (int f = 0; f < nfx; f++)
-            if (fx[f].id == ED_FX_SAG) {
-                ed_effect_free(&fx[f]);
-                if (ed_effect_prepare_sag_secant(&fx[f], declared, k, fx[f].theta[0], err))
-                    return -1;
-            }
+        if (refresh_sag_fields(declared, fx, nfx, k, err))
+            return -1;
         char th[512];
         theta_text(fx, nfx, th, sizeof th);
         ed_log(1, "effects: round %d of %d: fitting k with %s", round + 1, rounds, th);
