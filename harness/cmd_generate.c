@@ -26,6 +26,9 @@ static const char *help =
     "  --markers N    use N random surface vertices as markers (default: all)\n"
     "  --load-scale F multiply every declared contact force by F (default 1)\n"
     "  --spring-scale F  multiply every declared spring stiffness by F (default 1)\n"
+    "  --load-levels F1,F2,...  repeat every sample with its forces times each\n"
+    "                 factor (a load ramp: J samples become J x levels, sample\n"
+    "                 j*levels + l at level l); default: one level, 1\n"
     "  --cache DIR    where meshes are cached (default: $EDBENCH_CACHE or build/cache)\n"
     "  --force        replace DIR if it exists\n"
     "  --effect NAME[=VALUE]  inject an undeclared effect into the markers only\n"
@@ -240,6 +243,51 @@ static int inject_effects(ed_dataset *ds, const double *k_true, ed_effect *fx, i
     return 0;
 }
 
+#define ED_MAX_LOAD_LEVELS 16
+
+/* "1,2.5,4" -> levels; dies with a one-line message on anything else. */
+static int parse_load_levels(const char *spec, double *levels)
+{
+    int n = 0;
+    const char *p = spec;
+    for (;;) {
+        char *end;
+        double v = strtod(p, &end);
+        if (end == p || !(v > 0) || v > 1e6 || (*end && *end != ','))
+            ed_die("generate: --load-levels '%s': expected positive factors separated by "
+                   "commas, such as 1,3",
+                   spec);
+        if (n == ED_MAX_LOAD_LEVELS)
+            ed_die("generate: --load-levels '%s': at most %d levels", spec, ED_MAX_LOAD_LEVELS);
+        levels[n++] = v;
+        if (!*end)
+            return n;
+        p = end + 1;
+    }
+}
+
+/* Sample j of ds becomes samples j*nl .. j*nl+nl-1, with forces times
+ * levels[0..nl-1]; springs and markers are copied unchanged. */
+static void expand_load_levels(ed_dataset *ds, const double *levels, int nl)
+{
+    ed_sample *out = calloc((size_t)ds->nsamples * (size_t)nl, sizeof *out);
+    if (!out)
+        ed_die("generate: out of memory");
+    for (int j = 0; j < ds->nsamples; j++)
+        for (int l = 0; l < nl; l++) {
+            ed_sample *s = &out[j * nl + l];
+            if (ed_sample_copy(s, &ds->samples[j]))
+                ed_die("generate: out of memory");
+            for (int q = 0; q < 3 * s->nforce; q++)
+                s->force[q] *= levels[l];
+        }
+    for (int j = 0; j < ds->nsamples; j++)
+        ed_sample_free(&ds->samples[j]);
+    free(ds->samples);
+    ds->samples = out;
+    ds->nsamples *= nl;
+}
+
 int cmd_generate(int argc, char **argv)
 {
     ed_args a = {argc, argv, 1, "generate"};
@@ -252,11 +300,17 @@ int cmd_generate(int argc, char **argv)
     int nfx = 0;
     const char *spec = NULL;
     double layers = NAN, load_scale = 1, spring_scale = 1;
+    double levels[ED_MAX_LOAD_LEVELS] = {1};
+    int nlevels = 1;
     while (a.i < argc) {
         if (ed_arg_flag(&a, "--help") || ed_arg_flag(&a, "-h")) {
             fputs(help, stdout);
             print_effects();
             return 0;
+        }
+        if (ed_arg_str(&a, "--load-levels", &spec)) {
+            nlevels = parse_load_levels(spec, levels);
+            continue;
         }
         if (ed_arg_str(&a, "--effect", &spec)) {
             parse_effect(spec, fx, fx_value, &nfx, &layers);
@@ -312,6 +366,8 @@ int cmd_generate(int argc, char **argv)
     }
     ed_log(1, "generate: %s: %d vertices, %d tets, %d samples (%.1f s)", name, ds.mesh.nv,
            ds.mesh.nt, ds.nsamples, ed_now() - t0);
+    if (nlevels > 1)
+        expand_load_levels(&ds, levels, nlevels);
     for (int j = 0; j < ds.nsamples; j++) {
         ed_sample *s = &ds.samples[j];
         s->index_base = 1;
@@ -356,6 +412,11 @@ int cmd_generate(int argc, char **argv)
         snprintf(path, sizeof path, "%s/truth/k.txt", tmp);
         rc = ed_write_k(path, ds.mesh.nt, k_true, &err);
     }
+    char levels_json[32 * ED_MAX_LOAD_LEVELS + 4] = "[";
+    for (int l = 0; l < nlevels; l++)
+        snprintf(levels_json + strlen(levels_json), sizeof levels_json - strlen(levels_json),
+                 "%s%.17g", l ? ", " : "", levels[l]);
+    strcat(levels_json, "]");
     if (!rc) {
         snprintf(path, sizeof path, "%s/truth/generator.json", tmp);
         ed_atomic_file af;
@@ -364,10 +425,11 @@ int cmd_generate(int argc, char **argv)
             fprintf(af.f,
                     "{\n  \"problem\": \"%s\",\n  \"seed\": %lu,\n  \"noise\": %.17g,\n"
                     "  \"load_scale\": %.17g,\n  \"spring_scale\": %.17g,\n"
+                    "  \"load_levels\": %s,\n"
                     "  \"truth_rel_residual_max\": %.3g,\n  \"effects\": %s,\n"
                     "  \"outside_effects\": %s,\n  \"info\": %s\n}\n",
-                    name, o.seed, noise, load_scale, spring_scale, worst, fxjson ? fxjson : "[]",
-                    outside, info ? info : "{}");
+                    name, o.seed, noise, load_scale, spring_scale, levels_json, worst,
+                    fxjson ? fxjson : "[]", outside, info ? info : "{}");
             rc = ed_atomic_commit(&af, &err);
         }
     }

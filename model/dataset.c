@@ -101,6 +101,36 @@ void ed_sample_free(ed_sample *s)
     memset(s, 0, sizeof *s);
 }
 
+static void *dup_array(const void *src, size_t bytes, int *fail)
+{
+    if (!bytes)
+        return NULL;
+    void *d = malloc(bytes);
+    if (!d)
+        *fail = 1;
+    else
+        memcpy(d, src, bytes);
+    return d;
+}
+
+int ed_sample_copy(ed_sample *dst, const ed_sample *src)
+{
+    int fail = 0;
+    *dst = *src;
+    dst->force_v = dup_array(src->force_v, sizeof(int) * (size_t)src->nforce, &fail);
+    dst->force = dup_array(src->force, sizeof(double) * 3 * (size_t)src->nforce, &fail);
+    dst->spring_v = dup_array(src->spring_v, sizeof(int) * (size_t)src->nspring, &fail);
+    dst->anchor = dup_array(src->anchor, sizeof(double) * 3 * (size_t)src->nspring, &fail);
+    dst->stiffness = dup_array(src->stiffness, sizeof(double) * (size_t)src->nspring, &fail);
+    dst->marker_v = dup_array(src->marker_v, sizeof(int) * (size_t)src->nmarker, &fail);
+    dst->marker = dup_array(src->marker, sizeof(double) * 3 * (size_t)src->nmarker, &fail);
+    if (fail) {
+        ed_sample_free(dst);
+        return -1;
+    }
+    return 0;
+}
+
 int ed_sample_read(const char *path, const ed_mesh *m, ed_sample *s, ed_err *err)
 {
     memset(s, 0, sizeof *s);

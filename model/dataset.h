@@ -51,6 +51,8 @@ int ed_dataset_write(const char *dir, const ed_dataset *ds, ed_err *err);
 int ed_sample_read(const char *path, const ed_mesh *m, ed_sample *s, ed_err *err);
 int ed_sample_write(const char *path, const ed_sample *s, ed_err *err);
 void ed_sample_free(ed_sample *s);
+/* A deep copy of src into dst; -1 (dst zeroed) when out of memory. */
+int ed_sample_copy(ed_sample *dst, const ed_sample *src);
 
 /* Reads one value per tet ("k.txt": one number a line, '#' comments). */
 int ed_read_k(const char *path, int nt, double *k, ed_err *err);

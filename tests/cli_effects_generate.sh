@@ -239,6 +239,40 @@ import json
 g = json.load(open("scaled/truth/generator.json"))
 assert g["load_scale"] == 2 and g["spring_scale"] == 0.5'
 
+# --load-levels repeats every sample at each factor: sample j*2+l is plain
+# sample j with its forces times the l-th level, and the same springs and
+# marker vertices; the level-1 copies have plain's markers exactly.
+gen ramp --load-levels 0.5,1
+check "load levels: 3 samples become 6, forces scaled per level, level 1 = plain" python3 -c '
+import json, os
+def read(p):
+    sec, out = None, {"forces": [], "springs": [], "markers": []}
+    for l in open(p):
+        w = l.split()
+        if not w or w[0].startswith("#"):
+            continue
+        if w[0] in out:
+            sec = w[0]
+            continue
+        out[sec].append([float(x) for x in w])
+    return out
+assert sorted(os.listdir("ramp/samples")) == ["%03d.txt" % i for i in range(6)]
+for j in range(3):
+    p = read("plain/samples/%03d.txt" % j)
+    for l, lev in enumerate((0.5, 1.0)):
+        r = read("ramp/samples/%03d.txt" % (2 * j + l))
+        assert len(r["forces"]) == len(p["forces"]) > 0
+        for a, b in zip(p["forces"], r["forces"]):
+            assert a[0] == b[0] and all(y == lev * x for x, y in zip(a[1:], b[1:]))
+        assert r["springs"] == p["springs"]
+        assert [m[0] for m in r["markers"]] == [m[0] for m in p["markers"]]
+        if lev == 1.0:
+            assert r["markers"] == p["markers"]
+        else:
+            assert r["markers"] != p["markers"]
+assert json.load(open("ramp/truth/generator.json"))["load_levels"] == [0.5, 1]
+assert json.load(open("plain/truth/generator.json"))["load_levels"] == [1]'
+
 # Help lists the effects.
 check "--help lists the effects" bash -c "'$ED' generate --help | grep -q 'compliance' && '$ED' generate --help | grep -q -- '--effect'"
 
@@ -263,7 +297,8 @@ done
 "$ED" generate cube --res 4 -o badout --effect gravity --effect gravity >/dev/null 2>"$W/err.txt"
 rc=$?
 check "a repeated effect is refused" [ $rc -ne 0 -a ! -e badout -a "$(wc -l <"$W/err.txt")" -eq 1 ]
-for arg in "--load-scale 0" "--spring-scale -1" "--load-scale abc"; do
+for arg in "--load-scale 0" "--spring-scale -1" "--load-scale abc" "--load-levels 1,0" \
+    "--load-levels 1,,2" "--load-levels 1,2x" "--load-levels 1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1,1"; do
     # shellcheck disable=SC2086
     "$ED" generate cube --res 4 -o badout $arg >/dev/null 2>"$W/err.txt"
     rc=$?
