@@ -7,6 +7,7 @@
 
 #include "cli.h"
 #include "comm.h"
+#include "run_files.h"
 
 static const char *usage =
     "usage: edbench COMMAND [options]\n"
@@ -52,7 +53,7 @@ int main(int argc, char **argv)
         return argc < 2 ? 2 : 0;
     }
     if (strcmp(argv[1], "--version") == 0) {
-        printf("edbench %s\n", EDBENCH_GIT_COMMIT);
+        printf("edbench %s\n", ed_git_commit());
         return 0;
     }
     ed_comm_init(&argc, &argv);

@@ -129,7 +129,7 @@ static void cpu_name(char *buf, size_t n)
 
 /* The source tree's commit now (the build may be older than the tree's
  * last commit only if it was not rebuilt), else the configure-time one. */
-static const char *git_commit(void)
+const char *ed_git_commit(void)
 {
     static char buf[64];
     FILE *p = popen("git -C '" EDBENCH_SOURCE_DIR "' rev-parse --short HEAD 2>/dev/null", "r");
@@ -149,7 +149,7 @@ char *ed_build_info_json(void)
     char cpu[256], gpu[256] = "", why[256] = "";
     double peak = 0;
     cpu_name(cpu, sizeof cpu);
-    json_object_set_new(b, "git_commit", json_string(git_commit()));
+    json_object_set_new(b, "git_commit", json_string(ed_git_commit()));
     json_object_set_new(b, "compiler", json_string(__VERSION__));
     json_object_set_new(b, "cpu", json_string(cpu));
     json_object_set_new(b, "cores", json_integer(sysconf(_SC_NPROCESSORS_ONLN)));

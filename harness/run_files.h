@@ -46,6 +46,9 @@ json_t *ed_json_num(double v);
 int ed_json_load_object(const char *path, json_t **out, ed_err *err);
 
 /* Facts about the build and machine, as a JSON object text (malloc'd). */
+/* The source tree's commit now, else the configure-time one (a rebuilt
+ * binary of a tree configured earlier would report a stale commit). */
+const char *ed_git_commit(void);
 char *ed_build_info_json(void);
 
 #endif
