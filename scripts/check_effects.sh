@@ -28,7 +28,7 @@ CASES=(
     "frame|--effect frame|"
     "compliance|--effect compliance --spring-scale 0.01|"
     "patch|--effect patch --load-scale 2.5|"
-    "mooney|--effect mooney --load-scale 2.5 --load-levels 0.4,1|"
+    "mooney|--effect mooney --load-scale 2.5|"
     "sag|--effect sag|"
     "gravity+frame|--effect gravity --effect frame|--max-effects 3"
     "layers|--effect layers|"
