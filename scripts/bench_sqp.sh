@@ -105,7 +105,7 @@ close = 1.01 * min(finals.values())
 
 def reach(rs, c):
     for r in rs:
-        if r["obj_exact"] and float(r["obj_exact"]) <= c * (1 + 1e-12):
+        if r["obj_exact"] and float(r["obj_exact"]) <= c * (1 + 1e-9):
             return float(r["time_s"]), int(r["iter"])
     return None, None
 

@@ -210,6 +210,8 @@ static int forward_one(ed_fit_state *fs, int j, const double *k, double *x, ed_e
     int iters = o->exact ? o->cheb_max : fs->A;
     double tol = o->exact ? o->cheb_tol : 0;
     int rc = forward_chebyshev(fs->sys, j, k, x, iters, tol, &fs->cp, &fs->cw[j], &st, err);
+    ed_log(3, "  sample %d: Chebyshev forward: %d iterations, %d safeguard resets, residual %.6g",
+           j, st.iters, st.line_search_cuts, st.rel_res);
     if (rc > 0)
         ed_log(2, "sample %d: exact Chebyshev forward stopped at residual %.3g after %d iterations",
                j, st.rel_res, st.iters);
@@ -223,6 +225,15 @@ static int fs_forward_trial_gpu(ed_fit_state *fs, const double *k, double *C, ed
                              fs->misfit_t, fs->eta_t, fs->trial_ok, err))
         return -1;
     fs->fwd_s += ed_now() - t0;
+    if (ed_log_level >= 3) {
+        int *rs = malloc(sizeof(int) * (size_t)fs->J);
+        if (rs) {
+            ed_gpu_get_resets(fs->gpu, rs, NULL);
+            for (int j = 0; j < fs->J; j++)
+                ed_log(3, "  sample %d: Chebyshev forward (gpu): %d safeguard resets", j, rs[j]);
+            free(rs);
+        }
+    }
     double c[2] = {0, 0};
     for (int j = 0; j < fs->J; j++) {
         if (!fs->trial_ok[j] || !isfinite(fs->misfit_t[j]))
