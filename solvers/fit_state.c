@@ -218,6 +218,16 @@ static int forward_one(ed_fit_state *fs, int j, const double *k, double *x, ed_e
     return rc < 0 ? -1 : 0;
 }
 
+/* -vv: the per-sample warm-start factor and misfit of a trial, in full
+ * precision, so that the CPU and --device gpu paths compare sample by sample. */
+static void log_trial(const ed_fit_state *fs)
+{
+    if (ed_log_level < 3)
+        return;
+    for (int j = 0; j < fs->J; j++)
+        ed_log(3, "  sample %d: trial eta %.17g misfit %.17g", j, fs->eta_t[j], fs->misfit_t[j]);
+}
+
 static int fs_forward_trial_gpu(ed_fit_state *fs, const double *k, double *C, ed_err *err)
 {
     double t0 = ed_now();
@@ -225,6 +235,7 @@ static int fs_forward_trial_gpu(ed_fit_state *fs, const double *k, double *C, ed
                              fs->misfit_t, fs->eta_t, fs->trial_ok, err))
         return -1;
     fs->fwd_s += ed_now() - t0;
+    log_trial(fs);
     if (ed_log_level >= 3) {
         int *rs = malloc(sizeof(int) * (size_t)fs->J);
         if (rs) {
@@ -283,6 +294,7 @@ int fs_forward_trial(ed_fit_state *fs, const double *k, double *C, ed_err *err)
     }
     fs->fwd_s += ed_now() - t0;
     fs->factor_fresh = 0;
+    log_trial(fs);
     double c[2] = {0, (double)bad};
     for (int j = 0; j < J && !bad; j++)
         c[0] += fs->misfit_t[j];
