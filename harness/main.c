@@ -23,7 +23,8 @@ static const char *usage =
     "  loop DIR --method M -o OUT  fit, diagnose, add the effect, refit (docs/effects.md)\n"
     "\n"
     "'edbench COMMAND --help' describes each command's options.\n"
-    "Common options: -v (details of inner solves), -q (errors only).\n";
+    "Common options: -v (details of inner solves), -vv (also each inner solve, per sample),\n"
+    "-q (errors only).\n";
 
 static int run_command(const char *c, int argc, char **argv);
 
