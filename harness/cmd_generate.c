@@ -412,11 +412,6 @@ int cmd_generate(int argc, char **argv)
         snprintf(path, sizeof path, "%s/truth/k.txt", tmp);
         rc = ed_write_k(path, ds.mesh.nt, k_true, &err);
     }
-    char levels_json[32 * ED_MAX_LOAD_LEVELS + 4] = "[";
-    for (int l = 0; l < nlevels; l++)
-        snprintf(levels_json + strlen(levels_json), sizeof levels_json - strlen(levels_json),
-                 "%s%.17g", l ? ", " : "", levels[l]);
-    strcat(levels_json, "]");
     if (!rc) {
         snprintf(path, sizeof path, "%s/truth/generator.json", tmp);
         ed_atomic_file af;
@@ -425,11 +420,13 @@ int cmd_generate(int argc, char **argv)
             fprintf(af.f,
                     "{\n  \"problem\": \"%s\",\n  \"seed\": %lu,\n  \"noise\": %.17g,\n"
                     "  \"load_scale\": %.17g,\n  \"spring_scale\": %.17g,\n"
-                    "  \"load_levels\": %s,\n"
-                    "  \"truth_rel_residual_max\": %.3g,\n  \"effects\": %s,\n"
+                    "  \"load_levels\": ",
+                    name, o.seed, noise, load_scale, spring_scale);
+            json_array(af.f, levels, nlevels);
+            fprintf(af.f,
+                    ",\n  \"truth_rel_residual_max\": %.3g,\n  \"effects\": %s,\n"
                     "  \"outside_effects\": %s,\n  \"info\": %s\n}\n",
-                    name, o.seed, noise, load_scale, spring_scale, levels_json, worst,
-                    fxjson ? fxjson : "[]", outside, info ? info : "{}");
+                    worst, fxjson ? fxjson : "[]", outside, info ? info : "{}");
             rc = ed_atomic_commit(&af, &err);
         }
     }

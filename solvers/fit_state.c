@@ -219,13 +219,22 @@ static int forward_one(ed_fit_state *fs, int j, const double *k, double *x, ed_e
 }
 
 /* -vv: the per-sample warm-start factor and misfit of a trial, in full
- * precision, so that the CPU and --device gpu paths compare sample by sample. */
+ * precision, so that the CPU and --device gpu paths compare sample by
+ * sample (the CPU's safeguard resets are logged by forward_one, the GPU's
+ * here). */
 static void log_trial(const ed_fit_state *fs)
 {
     if (ed_log_level < 3)
         return;
-    for (int j = 0; j < fs->J; j++)
+    int *resets = fs->gpu ? malloc(sizeof(int) * (size_t)fs->J) : NULL;
+    if (resets)
+        ed_gpu_get_resets(fs->gpu, resets, NULL);
+    for (int j = 0; j < fs->J; j++) {
+        if (resets)
+            ed_log(3, "  sample %d: Chebyshev forward (gpu): %d safeguard resets", j, resets[j]);
         ed_log(3, "  sample %d: trial eta %.17g misfit %.17g", j, fs->eta_t[j], fs->misfit_t[j]);
+    }
+    free(resets);
 }
 
 static int fs_forward_trial_gpu(ed_fit_state *fs, const double *k, double *C, ed_err *err)
@@ -236,15 +245,6 @@ static int fs_forward_trial_gpu(ed_fit_state *fs, const double *k, double *C, ed
         return -1;
     fs->fwd_s += ed_now() - t0;
     log_trial(fs);
-    if (ed_log_level >= 3) {
-        int *rs = malloc(sizeof(int) * (size_t)fs->J);
-        if (rs) {
-            ed_gpu_get_resets(fs->gpu, rs, NULL);
-            for (int j = 0; j < fs->J; j++)
-                ed_log(3, "  sample %d: Chebyshev forward (gpu): %d safeguard resets", j, rs[j]);
-            free(rs);
-        }
-    }
     double c[2] = {0, 0};
     for (int j = 0; j < fs->J; j++) {
         if (!fs->trial_ok[j] || !isfinite(fs->misfit_t[j]))
