@@ -22,6 +22,14 @@ typedef struct {
     double mu_max; /* largest eigenvalue of D^-1 H found by the estimate */
 } ed_cheb_params;
 
+/* The safeguard of the Chebyshev solvers (forward and adjoint, CPU and GPU)
+ * counts a step as a rise when the monitored energy grows by more than
+ * ED_CHEB_RISE_TOL |E|. It sits well above the rounding noise of E (a sum
+ * over all tets, ~1e-14 |E| for 1e4 tets, growing as sqrt(nt)), so that a
+ * decision does not depend on the order of that sum, which differs between
+ * the CPU and the GPU. */
+#define ED_CHEB_RISE_TOL 1e-10
+
 /* Estimates alpha = 2 / (mu_min + mu_max) and rho = (mu_max - mu_min) /
  * (mu_max + mu_min) from the extreme eigenvalues of D^-1 H on sample j at
  * (k, x), found by `iters` Lanczos steps (with a safety margin). */

@@ -53,7 +53,7 @@ int adjoint_chebyshev(const ed_system *sys, int j, const double *k, const double
             rr += ri * ri;
         }
         st->iters++;
-        if (!(Qn <= Q + 1e-13 * fabs(Q))) {
+        if (!(Qn <= Q + ED_CHEB_RISE_TOL * fabs(Q))) {
             st->resets++;
             alpha *= 0.7;
             accel = 0;

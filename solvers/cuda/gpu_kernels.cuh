@@ -76,7 +76,7 @@ enum { S_XC = 0, S_XP, S_XN, S_GC, S_GN };
 // Parameters of one call, in device memory (so that CUDA graphs stay valid).
 struct Params {
     double alpha0, rho; // ed_cheb_params
-    double tol_rel;     // 1e-13: a rise by more than tol_rel |E| is a rise (CPU)
+    double tol_rel;     // ED_CHEB_RISE_TOL: a rise by more than tol_rel |E| is a rise (CPU)
     double tol_noise;   // float adjoint: also tolerate tol_noise * Eabs
     double eta_fixed, eta0;
     int delay, limit;   // Chebyshev delay; stop after `limit` resets (50 + iters/4)
@@ -157,7 +157,7 @@ __device__ __forceinline__ void kern_diag_blocks(const float *c, const float *Bm
 
 // Tet energy vol * Psi evaluated in double from (float) positions: the
 // float-mode forward monitors the true energy of its float iterates, so the
-// safeguard (a rise above 1e-13 |E|) means the same as on the CPU.
+// safeguard (a rise above ED_CHEB_RISE_TOL |E|) means the same as on the CPU.
 template <class T>
 __device__ __forceinline__ double tet_energy_double(const double *c, const T *Bm, T vol,
                                                     const T *xs)
@@ -816,7 +816,7 @@ __global__ void k_start(SampleCtl *ctl, const Params *p, int J, int phase)
 }
 
 // The safeguard of forward_chebyshev.c / adjoint_chebyshev.c, per sample:
-// if !(E_new <= E + 1e-13 |E|) undo the step, restart the acceleration and
+// if !(E_new <= E + ED_CHEB_RISE_TOL |E|) undo the step, restart the acceleration and
 // alpha *= 0.7 (stop after 50 + iters/4 resets); else accept it.
 __global__ void k_decide(SampleCtl *ctl, const Params *p, int J)
 {

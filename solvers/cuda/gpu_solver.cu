@@ -24,7 +24,7 @@
 //   - the adjoint's quadratic is Q = -r.lam + 1/2 sum_t lam_t.(H_t lam_t),
 //     the per-tet products of float results summed in double; a rise
 //     counts only above 64 FLT_EPSILON sum_t |lam_t.H_t lam_t| / 2 (plus
-//     the CPU's 1e-13 |Q|), the float noise level of Q, since otherwise
+//     the CPU's ED_CHEB_RISE_TOL |Q|), the float noise level of Q, since otherwise
 //     rounding alone would trigger resets and shrink alpha near convergence;
 //   - energies, quadratics, misfits and dot products accumulate in double.
 #ifdef ED_GPU_EMULATE
@@ -377,7 +377,7 @@ static int upload_params(Ctx<T> &c, const ed_cheb_params *p, int iters, double t
     h->rho = p->rho;
     h->delay = p->delay;
     h->limit = 50 + iters / 4;
-    h->tol_rel = 1e-13;
+    h->tol_rel = ED_CHEB_RISE_TOL;
     h->tol_noise = tol_noise;
     h->eta_opt = eta_opt;
     h->eta_fixed = eta_fixed;

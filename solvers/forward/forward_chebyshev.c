@@ -59,7 +59,7 @@ int forward_chebyshev(const ed_system *sys, int j, const double *k, double *x, i
         }
         double En = ed_system_energy(sys, j, k, w->xnew, w->g);
         st->iters++;
-        if (!(En <= E + 1e-13 * fabs(E))) {
+        if (!(En <= E + ED_CHEB_RISE_TOL * fabs(E))) {
             /* energy rose (or a tet inverted): undo, restart the acceleration */
             st->line_search_cuts++;
             alpha *= 0.7;
