@@ -68,6 +68,7 @@ static int fill_markers(const ed_dataset *ds, ed_dataset *out, const ed_effect *
     }
     ev.nopt.tol = 1e-12; /* tighter than simulate's 1e-10, so the data are exact */
     ev.nopt.max_iter = 200;
+    ev.keep_factors = 0; /* no adjoint solves follow: hold one factor per thread, not per sample */
     double C;
     /* markers are not set yet: the misfit is meaningless, only x matters */
     int rc = ed_eval_exact_run(&ev, k_true, &C, NULL, err);

@@ -57,6 +57,7 @@ int cmd_simulate(int argc, char **argv)
         return 1;
     }
     ev.nopt.tol = tol;
+    ev.keep_factors = 0; /* forward solves only */
     double C;
     if (ed_eval_exact_run(&ev, k, &C, NULL, &err)) {
         fprintf(stderr, "edbench: simulate: %s\n", err.msg);

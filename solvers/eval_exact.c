@@ -16,6 +16,7 @@ int ed_eval_exact_init(ed_eval_exact *ev, const ed_system *sys, int nthreads, ed
     ev->nthreads = nthreads > 0 ? nthreads : omp_get_max_threads();
     ev->nopt = ed_newton_defaults();
     ev->warm = 1;
+    ev->keep_factors = 1;
     int J = sys->nsamples;
     if (ed_direct_init(&ev->dctx, &sys->pattern, ev->nthreads, err))
         return -1;
@@ -135,6 +136,8 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
             ed_system_dgrad_dk_dot(sys, x, r, -1.0, gk + (size_t)nt * omp_get_thread_num());
             adj_t[j] = ed_now() - tb;
         }
+        if (!ev->keep_factors)
+            ed_direct_factor_free(&ev->dctx, &ev->fac[j]);
     }
     ev->forward_s = ev->adjoint_s = 0;
     for (int j = 0; j < J; j++) {

@@ -20,6 +20,9 @@ typedef struct {
     double misfit_total;         /* summed over all samples (and ranks) */
     double forward_s, adjoint_s; /* wall time of the last call's parts */
     int warm;                    /* start from the stored x (1) or from rest (0) */
+    int keep_factors;            /* keep each sample's factor after a call (1, default:
+                                    later adjoint solves reuse it) or free it (0: one
+                                    factor per thread in memory, e.g. 168 skull samples) */
     int nthreads;
 } ed_eval_exact;
 
