@@ -4,7 +4,14 @@
 # samples), the cube (162K tets, 3 samples) and the skull (130K tets;
 # BENCH_SKULL_SAMPLES, default 168), reporting seconds per outer iteration
 # and its forward / adjoint parts from iterations.csv. BENCH_GPU_PROBLEMS
-# picks a subset ("teddy cube"), BENCH_GPU_ITERS the iterations (40).
+# picks a subset ("teddy cube"), BENCH_GPU_ITERS the iterations (40),
+# BENCH_SKULL_ITERS the skull's (default BENCH_GPU_ITERS),
+# BENCH_GPU_PRECISIONS the precisions ("double float"), BENCH_GPU_FIT_ARGS
+# extra fit options (e.g. "--P 1000" to leave out the watchdog's exact CPU
+# solves, which dominate the skull's wall time). A dataset already in
+# OUTDIR/NAME-data is reused. The watchdog may raise A and B (a long-range
+# backtrack doubles them), so the table gives s/iter both over all plain
+# iterations and over those still at A = B = 256.
 #   bash scripts/bench_gpu.sh EDBENCH [OUTDIR]
 # EDBENCH may be "scripts/device_run.sh edbench" on the GPU machine.
 set -euo pipefail
@@ -12,38 +19,43 @@ ED=($1)
 OUT=${2:-results/bench-gpu}
 ITERS=${BENCH_GPU_ITERS:-40}
 mkdir -p "$OUT"
-run() { # run NAME GENERATE-ARGS...
-    local name=$1
-    shift
+run() { # run NAME ITERS GENERATE-ARGS...
+    local name=$1 iters=$2
+    shift 2
     local t0=$(date +%s.%N)
     [ -f "$OUT/$name-data/problem.json" ] || "${ED[@]}" generate "$@" -o "$OUT/$name-data" --force -q
     local t1=$(date +%s.%N)
     echo "bench-gpu: $name generated in $(python3 -c "print('%.1f' % ($t1 - $t0))") s"
-    for prec in double float; do
+    for prec in ${BENCH_GPU_PRECISIONS:-double float}; do
+        t0=$(date +%s.%N)
+        # shellcheck disable=SC2086
         "${ED[@]}" fit "$OUT/$name-data" --method type2-inexact --device gpu --precision $prec \
-            --A 256 --B 256 --iters "$ITERS" -o "$OUT/$name-$prec" --force -q || echo "bench-gpu: $name $prec failed"
+            --A 256 --B 256 --iters "$iters" ${BENCH_GPU_FIT_ARGS:-} -o "$OUT/$name-$prec" --force -q ||
+            echo "bench-gpu: $name $prec failed"
+        t1=$(date +%s.%N)
+        echo "bench-gpu: $name $prec: $(python3 -c "print('%.1f' % ($t1 - $t0))") s"
     done
 }
 for p in ${BENCH_GPU_PROBLEMS:-teddy cube skull}; do
     case $p in
-    teddy) run teddy teddy ;;
-    cube) run cube cube ;;
-    skull) run skull skull --samples "${BENCH_SKULL_SAMPLES:-168}" ;;
+    teddy) run teddy "$ITERS" teddy ;;
+    cube) run cube "$ITERS" cube ;;
+    skull) run skull "${BENCH_SKULL_ITERS:-$ITERS}" skull --samples "${BENCH_SKULL_SAMPLES:-168}" ;;
     *) echo "bench-gpu: unknown problem '$p'" >&2 && exit 2 ;;
     esac
 done
 python3 - "$OUT" <<'PY' | tee "$OUT/table.md"
 import csv, json, os, sys
 out = sys.argv[1]
-print("| problem | precision | tets | samples | iterations | s/iter (median) | forward s/iter | adjoint s/iter | final obj_exact | k_rel_err |")
-print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+print("| problem | precision | tets | samples | iterations | s/iter (median) | forward s/iter | adjoint s/iter | A = B at the end | s/iter at A = B = 256 | forward / adjoint s at 256 | final obj_exact | k_rel_err |")
+print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 for name in ("teddy", "cube", "skull"):
     for prec in ("double", "float"):
         run = os.path.join(out, "%s-%s" % (name, prec))
         if not os.path.exists(os.path.join(out, name + "-data")):
             continue
         if not os.path.exists(run + "/summary.json"):
-            print("| %s | %s | | | | failed | | | | |" % (name, prec))
+            print("| %s | %s | | | | failed | | | | | | | |" % (name, prec))
             continue
         rows = list(csv.DictReader(open(run + "/iterations.csv")))
         info = json.load(open(run + "/summary.json"))
@@ -53,9 +65,15 @@ for name in ("teddy", "cube", "skull"):
         fw = sorted(float(r["forward_s"]) for r in rows[2:] if not r["event"])
         ad = sorted(float(r["adjoint_s"]) for r in rows[2:] if not r["event"])
         med = lambda v: v[len(v) // 2] if v else float("nan")
+        # plain iterations still at A = B = 256 (before any long-range backtrack)
+        at256 = [(a, b) for a, b in zip(rows[1:], rows[2:]) if not b["event"] and b["A"] == "256" and b["B"] == "256"]
+        dt256 = sorted(float(b["time_s"]) - float(a["time_s"]) for a, b in at256 if b["backtracks"] == "0")
+        fa256 = sorted((float(b["forward_s"]), float(b["adjoint_s"])) for a, b in at256 if b["backtracks"] == "0")
         ds = json.load(open(os.path.join(out, name + "-data/problem.json")))
         nt = sum(1 for l in open(os.path.join(out, name + "-data/mesh.ele")) if l.strip() and not l.startswith("#")) - 1
-        print("| %s | %s | %d | %d | %d | %.4f | %.4f | %.4f | %.4e | %.4f |" % (name, prec, nt, ds["samples"],
-              info["iterations"], med(dt), med(fw), med(ad), info["obj_exact_final"] or float("nan"),
+        fa = med(fa256) if fa256 else (float("nan"), float("nan"))
+        print("| %s | %s | %d | %d | %d | %.4f | %.4f | %.4f | %s | %.4f (%d) | %.4f / %.4f | %.4e | %.4f |" % (
+              name, prec, nt, ds["samples"], info["iterations"], med(dt), med(fw), med(ad), rows[-1]["A"],
+              med(dt256), len(dt256), fa[0], fa[1], info["obj_exact_final"] or float("nan"),
               info["k_rel_err_final"] or float("nan")))
 PY
