@@ -2,7 +2,8 @@
 # One call on the GPU machine (through the bundle, scripts/device_bundle.sh):
 # the headline comparison on one machine, the small teddy (8K tets, 4
 # samples): type2-inexact on the GPU (double and float) against
-# type1-exact --lbfgs and type2-inexact on the same machine's CPU cores,
+# type1-exact --lbfgs and type2-inexact (unless HEADLINE_CPU_TYPE2=0) on the
+# same machine's CPU cores,
 # each with a wall-clock budget; then the cube (162K tets) in float for the
 # GPU table. Run folders go to OUTDIR; time to a target is computed
 # afterwards from their iterations.csv (scripts/headline_table.py).
@@ -29,7 +30,7 @@ fit() { # fit NAME ARGS...
 fit gpu-double --method type2-inexact --device gpu --time-limit "$GPU_T"
 fit gpu-float --method type2-inexact --device gpu --precision float --time-limit "$GPU_T"
 fit cpu-type1-exact-lbfgs --method type1-exact --lbfgs --time-limit "$CPU_T"
-fit cpu-type2-inexact --method type2-inexact --time-limit "$GPU_T"
+[ "${HEADLINE_CPU_TYPE2:-1}" = 1 ] && fit cpu-type2-inexact --method type2-inexact --time-limit "$GPU_T"
 if [ "${HEADLINE_CUBE:-1}" = 1 ]; then
     t0=$SECONDS
     $E generate cube -o $D/cube -q --force &&

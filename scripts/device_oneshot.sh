@@ -3,7 +3,7 @@
 # (through the bundle, scripts/device_bundle.sh; the skull dataset carried
 # as .carry/skull-data.tar.xz), most important first:
 #   1. the small-teddy CPU/GPU agreement (tests/emu_fit_gpu.sh on the CUDA
-#      build);
+#      build; type2-inexact unless $ONESHOT_METHODS);
 #   2. the headline, scripts/device_headline.sh: GPU against the same
 #      machine's CPU (type1-exact --lbfgs) on the small teddy, time to a
 #      common target;
@@ -23,11 +23,11 @@ mkdir -p $W
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 lscpu | grep -E 'Model name|^CPU\(s\)'
 T0=$SECONDS
-EMU_FIT_DATA="teddy --tets 8000 --samples 4" timeout 200 \
+EMU_FIT_DATA="teddy --tets 8000 --samples 4" EMU_FIT_METHODS=${ONESHOT_METHODS:-type2-inexact} timeout 200 \
     bash tests/emu_fit_gpu.sh "$E" "$E" "$OUT/accept" >"$OUT/accept.log" 2>&1
 echo "agreement: exit $?, at $((SECONDS - T0)) s" | tee -a "$OUT/accept.log"
 tail -n 12 "$OUT/accept.log"
-HEADLINE_CUBE=0 HEADLINE_CPU_TIME=${ONESHOT_CPU_TIME:-70} HEADLINE_GPU_TIME=${ONESHOT_GPU_TIME:-25} \
+HEADLINE_CUBE=0 HEADLINE_CPU_TYPE2=${ONESHOT_CPU_TYPE2:-0} HEADLINE_CPU_TIME=${ONESHOT_CPU_TIME:-70} HEADLINE_GPU_TIME=${ONESHOT_GPU_TIME:-25} \
     bash scripts/device_headline.sh "$OUT/head"
 python3 scripts/headline_table.py "$OUT/head" | tee "$OUT/head/table.md"
 echo "headline done at $((SECONDS - T0)) s"

@@ -5,7 +5,8 @@
 # the final k_rel_err agrees within 1% (double and float).
 # On a machine with a GPU the same script runs the CUDA build; CPU and GPU
 # may be commands ("bash scripts/device_run.sh edbench"), and
-# EMU_FIT_DATA sets the dataset (default "cube --res 4").
+# EMU_FIT_DATA sets the dataset (default "cube --res 4"), EMU_FIT_METHODS
+# the methods (default "type2-inexact type3-inexact").
 #   tests/emu_fit_gpu.sh CPU-EDBENCH GPU-EDBENCH [LOGDIR]
 set -u
 read -r -a CPU <<<"$1"
@@ -34,7 +35,7 @@ print("objective over 10 iterations: worst relative difference %.2e; final k_rel
 sys.exit(0 if worst <= otol and kd <= ktol and len(a) == len(b) else 1)
 PY
 }
-for m in type2-inexact type3-inexact; do
+for m in ${EMU_FIT_METHODS:-type2-inexact type3-inexact}; do
     "${CPU[@]}" fit "$T/c" --method $m --iters 20 --P 5 -o "$T/$m-cpu" -q
     ok test $? -eq 0
     "${GPU[@]}" fit "$T/c" --method $m --iters 20 --P 5 --device gpu -o "$T/$m-gpu" -q
