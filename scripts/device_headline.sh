@@ -12,7 +12,7 @@ set -u
 cd "$(dirname "$0")/.."
 OUT=${1:?usage: device_headline.sh OUTDIR}
 mkdir -p "$OUT"
-E="bash scripts/device_run.sh edbench"
+E=${HEADLINE_EDBENCH:-bash scripts/device_run.sh edbench}
 GPU_T=${HEADLINE_GPU_TIME:-40}
 CPU_T=${HEADLINE_CPU_TIME:-120}
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
