@@ -170,6 +170,14 @@ int fs_initial_state(ed_fit_state *fs, const double *k, ed_err *err)
         bad = ed_comm_agree(bad, err);
     if (bad)
         return -1;
+    if (fs->o->forward != ED_FWD_NEWTON && fs->o->adjoint != ED_ADJ_DIRECT) {
+        /* Type II: no later solve uses a factor, and the watchdog's exact
+         * evaluations make their own; one per sample would not fit in memory
+         * for the full skull (168 x 120 MB) */
+        for (int j = 0; j < fs->J; j++)
+            ed_direct_factor_free(&fs->ex.dctx, &fs->ex.fac[j]);
+        fs->ex.keep_factors = 0;
+    }
     if (fs->gpu && ed_gpu_upload_states(fs->gpu, fs->x, fs->xprev, fs->lam, err))
         return -1;
     /* the forward factor sits at x for Newton forwards */
