@@ -125,7 +125,7 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
             failed |= 1;
             continue;
         }
-        if (grad) {
+        if (grad || ev->adjoints) {
             double tb = ed_now();
             /* H lam = S^T(Sx - y): the paper's adjoint a = -lam (J_x = -H) */
             if (ed_direct_solve(&ev->dctx, &ev->fac[j], r, r, &errs[j])) {
@@ -133,7 +133,8 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
                 continue;
             }
             /* dC/dk = -(dgrad/dk)^T lam */
-            ed_system_dgrad_dk_dot(sys, x, r, -1.0, gk + (size_t)nt * omp_get_thread_num());
+            if (grad)
+                ed_system_dgrad_dk_dot(sys, x, r, -1.0, gk + (size_t)nt * omp_get_thread_num());
             adj_t[j] = ed_now() - tb;
         }
         if (!ev->keep_factors)

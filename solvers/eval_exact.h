@@ -23,6 +23,7 @@ typedef struct {
     int keep_factors;            /* keep each sample's factor after a call (1, default:
                                     later adjoint solves reuse it) or free it (0: one
                                     factor per thread in memory, e.g. 168 skull samples) */
+    int adjoints;                /* also solve lam without a gradient (default 0) */
     int nthreads;
 } ed_eval_exact;
 

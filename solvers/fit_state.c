@@ -151,43 +151,26 @@ void fs_free(ed_fit_state *fs)
 
 int fs_initial_state(ed_fit_state *fs, const double *k, ed_err *err)
 {
-    /* Type II: no later solve uses a factor (the watchdog's exact evaluations
-     * make their own), so each sample's a(0) is solved right after its
-     * forward and its factor freed: one factor per sample would not fit in
-     * memory for the full skull (168 x 300 MB) */
-    int type2 = fs->o->forward != ED_FWD_NEWTON && fs->o->adjoint != ED_ADJ_DIRECT;
-    double *gk = NULL;
-    if (type2) {
-        gk = ed_calloc((size_t)fs->sys->mesh->nt, sizeof(double), err);
-        if (!gk)
-            return -1;
+    /* a(0) exact too, solved with the factor that each sample's exact forward
+     * leaves at x(0): the iterative adjoint then warm-starts from it (section
+     * 5.3). Type II uses no factor after that (the watchdog's exact
+     * evaluations make their own), so it frees each one at once: a factor per
+     * sample would not fit in memory for the full skull (168 x 300 MB). */
+    if (fs->o->forward != ED_FWD_NEWTON && fs->o->adjoint != ED_ADJ_DIRECT)
         fs->ex.keep_factors = 0;
-    }
     ed_eval_exact_reset(&fs->ex);
+    fs->ex.adjoints = 1;
     double C;
-    int rc = ed_eval_exact_run(&fs->ex, k, &C, gk, err);
-    free(gk);
+    int rc = ed_eval_exact_run(&fs->ex, k, &C, NULL, err);
+    fs->ex.adjoints = 0;
     if (rc)
         return -1;
-    int bad = 0;
     for (int j = 0; j < fs->J; j++) {
         memcpy(fs->x[j], fs->ex.x[j], sizeof(double) * (size_t)fs->n);
         memcpy(fs->xprev[j], fs->ex.x[j], sizeof(double) * (size_t)fs->n);
+        memcpy(fs->lam[j], fs->ex.lam[j], sizeof(double) * (size_t)fs->n);
         fs->misfit[j] = fs->ex.misfit[j];
-        /* a(0) exact too, with the factor that the exact forward left at x(0):
-         * the iterative adjoint then warm-starts from it (section 5.3) */
-        if (type2) {
-            memcpy(fs->lam[j], fs->ex.lam[j], sizeof(double) * (size_t)fs->n);
-            continue;
-        }
-        ed_misfit(&fs->sys->ds->samples[j], fs->sys->mesh->nv, fs->x[j], fs->hv[j]);
-        if (ed_direct_solve(&fs->ex.dctx, &fs->ex.fac[j], fs->hv[j], fs->lam[j], err))
-            bad = -1;
     }
-    if (fs->sys->distributed)
-        bad = ed_comm_agree(bad, err);
-    if (bad)
-        return -1;
     if (fs->gpu && ed_gpu_upload_states(fs->gpu, fs->x, fs->xprev, fs->lam, err))
         return -1;
     /* the forward factor sits at x for Newton forwards */
