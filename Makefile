@@ -47,8 +47,15 @@ bench-variants: build
 bench-sqp: build
 	bash scripts/bench_sqp.sh $(BUILD)/edbench
 
-# The discrepancy loop's acceptance matrix (every effect on a small teddy,
-# then clean data for 5 seeds), into results/effects/table.md.
+# Samples across MPI ranks: the skull (168 samples) at 1, 2, 4, 8 ranks,
+# s/iter and parallel efficiency, into results/bench-mpi/table.md
+# (BENCH_MPI_* in scripts/bench_mpi.sh pick ranks, size, method).
+.PHONY: bench-mpi
+bench-mpi: build
+	bash scripts/bench_mpi.sh $(BUILD)/edbench
+
+# The discrepancy loop's acceptance matrix (each effect on a small teddy,
+# mooney on a cube, then clean data for 5 seeds), into results/effects/table.md.
 .PHONY: check-effects
 check-effects: build
 	bash scripts/check_effects.sh $(BUILD)/edbench

@@ -8,7 +8,8 @@
 # seeds: diagnose says "no significant effect". Writes
 # results/effects/table.md.
 #   bash scripts/check_effects.sh EDBENCH [OUTDIR]
-# Env: EFFECTS_DATA (default "teddy --tets 1000 --samples 3"), EFFECTS_NOISE
+# Env: EFFECTS_DATA (default "teddy --tets 1000 --samples 3"; the mooney
+# case has its own), EFFECTS_NOISE
 # (1e-4), EFFECTS_ITERS (800), EFFECTS (the case labels to run, default
 # all), EFFECTS_CLEAN_SEEDS ("1 2 3 4 5"), EFFECTS_JOBS (cases run at once,
 # default 1).
@@ -19,16 +20,18 @@ read -r -a DATA <<<"${EFFECTS_DATA:-teddy --tets 1000 --samples 3}"
 NOISE=${EFFECTS_NOISE:-1e-4}
 IT=${EFFECTS_ITERS:-800}
 HERE=$(cd "$(dirname "$0")" && pwd)
-# label | generate arguments | loop arguments. Compliance needs springs
-# that are not a thousand times stiffer than the cells they hold, and the
-# Mooney-Rivlin term strains beyond the small-strain range where it equals
-# neo-Hookean (docs/effects.md, Identifiability).
+# label | generate arguments | loop arguments | dataset (EFFECTS_DATA when
+# empty). Compliance needs springs that are not a thousand times stiffer
+# than the cells they hold. The Mooney-Rivlin term is told from k only by a
+# load ramp that strains every tet along one axis: the cube, at res 6 so that
+# the held-out markers are predicted by their neighbours (docs/effects.md,
+# Identifiability).
 CASES=(
     "gravity|--effect gravity|"
     "frame|--effect frame|"
     "compliance|--effect compliance --spring-scale 0.01|"
     "patch|--effect patch --load-scale 2.5|"
-    "mooney|--effect mooney --load-scale 2.5|"
+    "mooney|--effect mooney --load-levels 0.5,1||cube --res 6"
     "sag|--effect sag|"
     "gravity+frame|--effect gravity --effect frame|--max-effects 3"
     "layers|--effect layers|"
@@ -37,6 +40,10 @@ mkdir -p "$OUT"
 T="$OUT/table.md"
 {
     echo "Dataset: \`generate ${DATA[*]} --noise $NOISE\` with the case's arguments; \`loop --method type1-exact --lbfgs --iters $IT\`."
+    for case in "${CASES[@]}"; do
+        IFS='|' read -r label gargs _ cdata <<<"$case"
+        [ -n "$cdata" ] && echo "The $label case: \`generate $cdata --noise $NOISE $gargs\`."
+    done
     echo
     echo "| injected | chosen | stage-0 diagnosis | held-out RMS / noise before | after | theta estimated | theta injected | theta rel. error | checks |"
     echo "|---|---|---|---|---|---|---|---|---|"
@@ -46,12 +53,13 @@ T="$OUT/table.md"
 export OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1} # small fits: BLAS threads only spin
 JOBS=${EFFECTS_JOBS:-1}
 [ "$JOBS" -gt 1 ] && export OMP_NUM_THREADS=1
-run_case() { # label gargs largs
-    local d=$OUT/data-$1 t0
+run_case() { # label gargs largs [dataset]
+    local d=$OUT/data-$1 t0 data=("${DATA[@]}")
     t0=$(date +%s)
     rm -rf "$OUT/loop-$1"
+    [ -n "${4:-}" ] && read -r -a data <<<"$4"
     # shellcheck disable=SC2086
-    "$ED" generate "${DATA[@]}" --noise "$NOISE" $2 -o "$d" --force -q || return 1
+    "$ED" generate "${data[@]}" --noise "$NOISE" $2 -o "$d" --force -q || return 1
     # shellcheck disable=SC2086
     "$ED" loop "$d" --method type1-exact --lbfgs --iters "$IT" $3 -o "$OUT/loop-$1" --force -q \
         >"$OUT/loop-$1.log" 2>&1 || return 1
@@ -59,13 +67,13 @@ run_case() { # label gargs largs
 }
 labels=()
 for case in "${CASES[@]}"; do
-    IFS='|' read -r label gargs largs <<<"$case"
+    IFS='|' read -r label gargs largs cdata <<<"$case"
     if [ -n "${EFFECTS:-}" ] && ! [[ " $EFFECTS " == *" $label "* ]]; then
         continue
     fi
     labels+=("$label")
     while [ "$(jobs -rp | wc -l)" -ge "$JOBS" ]; do wait -n; done
-    { run_case "$label" "$gargs" "$largs" || echo "check-effects: $label failed" >&2; } &
+    { run_case "$label" "$gargs" "$largs" "$cdata" || echo "check-effects: $label failed" >&2; } &
 done
 wait
 fails=0
