@@ -25,7 +25,9 @@ HERE=$(cd "$(dirname "$0")" && pwd)
 # than the cells they hold. The Mooney-Rivlin term is told from k only by a
 # load ramp that strains every tet along one axis: the cube, at res 6 so that
 # the held-out markers are predicted by their neighbours (docs/effects.md,
-# Identifiability).
+# Identifiability). Two effects at once are 9 parameters fitted jointly with
+# k from a stage-1 frame that has taken up part of the gravity: that refit
+# gets twice the iterations (docs/effects.md, The loop).
 CASES=(
     "gravity|--effect gravity|"
     "frame|--effect frame|"
@@ -33,7 +35,7 @@ CASES=(
     "patch|--effect patch --load-scale 2.5|"
     "mooney|--effect mooney --load-levels 0.5,1||cube --res 6"
     "sag|--effect sag|"
-    "gravity+frame|--effect gravity --effect frame|--max-effects 3"
+    "gravity+frame|--effect gravity --effect frame|--max-effects 3 --iters $((2 * IT))"
     "layers|--effect layers|"
 )
 mkdir -p "$OUT"
@@ -41,8 +43,9 @@ T="$OUT/table.md"
 {
     echo "Dataset: \`generate ${DATA[*]} --noise $NOISE\` with the case's arguments; \`loop --method type1-exact --lbfgs --iters $IT\`."
     for case in "${CASES[@]}"; do
-        IFS='|' read -r label gargs _ cdata <<<"$case"
+        IFS='|' read -r label gargs largs cdata <<<"$case"
         [ -n "$cdata" ] && echo "The $label case: \`generate $cdata --noise $NOISE $gargs\`."
+        [ -n "$largs" ] && echo "The $label case: \`loop ... $largs\`."
     done
     echo
     echo "| injected | chosen | stage-0 diagnosis | held-out RMS / noise before | after | theta estimated | theta injected | theta rel. error | checks |"
