@@ -38,14 +38,22 @@ CASES=(
     "gravity+frame|--effect gravity --effect frame|--max-effects 3 --iters $((2 * IT))"
     "layers|--effect layers|"
 )
+# the cases to run (all, or those named in $EFFECTS), split into fields once
+labels=() gen_args=() loop_args=() case_data=()
+for case in "${CASES[@]}"; do
+    IFS='|' read -r label gargs largs cdata <<<"$case"
+    if [ -n "${EFFECTS:-}" ] && ! [[ " $EFFECTS " == *" $label "* ]]; then
+        continue
+    fi
+    labels+=("$label") gen_args+=("$gargs") loop_args+=("$largs") case_data+=("$cdata")
+done
 mkdir -p "$OUT"
 T="$OUT/table.md"
 {
     echo "Dataset: \`generate ${DATA[*]} --noise $NOISE\` with the case's arguments; \`loop --method type1-exact --lbfgs --iters $IT\`."
-    for case in "${CASES[@]}"; do
-        IFS='|' read -r label gargs largs cdata <<<"$case"
-        [ -n "$cdata" ] && echo "The $label case: \`generate $cdata --noise $NOISE $gargs\`."
-        [ -n "$largs" ] && echo "The $label case: \`loop ... $largs\`."
+    for i in "${!labels[@]}"; do
+        [ -n "${case_data[i]}" ] && echo "The ${labels[i]} case: \`generate ${case_data[i]} --noise $NOISE ${gen_args[i]}\`."
+        [ -n "${loop_args[i]}" ] && echo "The ${labels[i]} case: \`loop ... ${loop_args[i]}\`."
     done
     echo
     echo "| injected | chosen | stage-0 diagnosis | held-out RMS / noise before | after | theta estimated | theta injected | theta rel. error | checks |"
@@ -68,15 +76,10 @@ run_case() { # label gargs largs [dataset]
         >"$OUT/loop-$1.log" 2>&1 || return 1
     echo "check-effects: $1: $(($(date +%s) - t0)) s"
 }
-labels=()
-for case in "${CASES[@]}"; do
-    IFS='|' read -r label gargs largs cdata <<<"$case"
-    if [ -n "${EFFECTS:-}" ] && ! [[ " $EFFECTS " == *" $label "* ]]; then
-        continue
-    fi
-    labels+=("$label")
+for i in "${!labels[@]}"; do
     while [ "$(jobs -rp | wc -l)" -ge "$JOBS" ]; do wait -n; done
-    { run_case "$label" "$gargs" "$largs" "$cdata" || echo "check-effects: $label failed" >&2; } &
+    { run_case "${labels[i]}" "${gen_args[i]}" "${loop_args[i]}" "${case_data[i]}" ||
+        echo "check-effects: ${labels[i]} failed" >&2; } &
 done
 wait
 fails=0
