@@ -44,7 +44,8 @@
 #include "tet_kernel.h"
 #endif
 
-namespace edg {
+namespace edg
+{
 
 constexpr int TPB = 256;   // threads per block of the vertex / marker kernels
 constexpr int TPB_T = 128; // threads per block of the tet kernels (~100-170 registers
@@ -79,7 +80,7 @@ struct Params {
     double tol_rel;     // ED_CHEB_RISE_TOL: a rise by more than tol_rel |E| is a rise (CPU)
     double tol_noise;   // float adjoint: also tolerate tol_noise * Eabs
     double eta_fixed, eta0;
-    int delay, limit;   // Chebyshev delay; stop after `limit` resets (50 + iters/4)
+    int delay, limit; // Chebyshev delay; stop after `limit` resets (50 + iters/4)
     int eta_opt;
     int pad;
 };
@@ -96,11 +97,16 @@ template <class T> struct VRef {
     T *p;
     int nslot, which;
 };
-template <class T> static inline VRef<T> vfixed(T *p, int nslot, int s) { return VRef<T>{p, nslot, s}; }
-template <class T> static inline VRef<T> vslot(T *p, int nslot, int S) { return VRef<T>{p, nslot, -S - 1}; }
+template <class T> static inline VRef<T> vfixed(T *p, int nslot, int s)
+{
+    return VRef<T>{p, nslot, s};
+}
+template <class T> static inline VRef<T> vslot(T *p, int nslot, int S)
+{
+    return VRef<T>{p, nslot, -S - 1};
+}
 
-template <class T>
-__device__ __forceinline__ T *at(VRef<T> r, const SampleCtl *c, int j, size_t n)
+template <class T> __device__ __forceinline__ T *at(VRef<T> r, const SampleCtl *c, int j, size_t n)
 {
     int s = r.which >= 0 ? r.which : c->slot[-r.which - 1];
     return r.p + ((size_t)j * r.nslot + s) * n;
@@ -111,10 +117,10 @@ template <class T> struct DMesh {
     const int4 *tet; // 4 vertex indices per tet
     const T *Bm;     // Dm^-1, structure of arrays: Bm[e * nt + t]
     const T *vol;
-    const T *k;      // the parameters of the current call
+    const T *k; // the parameters of the current call
     int nt, nv;
-    T base[3], dir[3];          // material coefficients c = base + k dir (material.h)
-    double based[3], dird[3];   // the same in double (float-mode energies)
+    T base[3], dir[3];        // material coefficients c = base + k dir (material.h)
+    double based[3], dird[3]; // the same in double (float-mode energies)
 };
 
 // Springs of all samples, concatenated: sample j owns [off[j], off[j+1]).
@@ -352,8 +358,7 @@ __device__ __forceinline__ void load_tet(const DMesh<T> &m, int t, int *vv, T *B
     *vol = m.vol[t];
 }
 
-template <class T>
-__device__ __forceinline__ void gather12(const T *x, const int *vv, T *xs)
+template <class T> __device__ __forceinline__ void gather12(const T *x, const int *vv, T *xs)
 {
     for (int a = 0; a < 4; a++)
         for (int i = 0; i < 3; i++)
@@ -365,9 +370,8 @@ __device__ __forceinline__ void gather12(const T *x, const int *vv, T *xs)
 //   E += stiff/2 |x_v - anchor|^2,  g_v += stiff (x_v - anchor).
 // An inverted tet sets the sample's `bad` (energy +inf, as on the CPU).
 template <class T, bool GATHER>
-__global__ void __launch_bounds__(TPB_T)
-    k_tet_grad(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xr, VRef<T> gr, T *contrib,
-               int nbt)
+__global__ void __launch_bounds__(TPB_T) k_tet_grad(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp,
+                                                    VRef<T> xr, VRef<T> gr, T *contrib, int nbt)
 {
     int j = blockIdx.y;
     SampleCtl *c = ctl + j;
@@ -529,8 +533,15 @@ __device__ __forceinline__ int invert_spd3(double *A)
     double det = a * (d * f - e * e) - b * (b * f - c * e) + c * (b * e - c * d);
     if (!(m0 > 0 && m1 > 0 && det > 0))
         return -1;
-    double inv[9] = {(d * f - e * e), (c * e - b * f), (b * e - c * d), 0, (a * f - c * c),
-                     (b * c - a * e), 0, 0, (a * d - b * b)};
+    double inv[9] = {(d * f - e * e),
+                     (c * e - b * f),
+                     (b * e - c * d),
+                     0,
+                     (a * f - c * c),
+                     (b * c - a * e),
+                     0,
+                     0,
+                     (a * d - b * b)};
     inv[3] = inv[1];
     inv[6] = inv[2];
     inv[7] = inv[5];

@@ -49,7 +49,8 @@ extern "C" {
 
 using namespace edg;
 
-namespace {
+namespace
+{
 
 constexpr int GRAPH_BLOCK = 16; // iterations per CUDA graph
 constexpr int MAX_ALLOCS = 64;
@@ -62,7 +63,10 @@ constexpr int MAX_ALLOCS = 64;
                            __LINE__);                                                              \
     } while (0)
 
-static inline unsigned nblk(long n, int tpb) { return (unsigned)((n + tpb - 1) / tpb); }
+static inline unsigned nblk(long n, int tpb)
+{
+    return (unsigned)((n + tpb - 1) / tpb);
+}
 
 // Common (precision-independent) part of a context.
 struct Base {
@@ -80,7 +84,9 @@ struct Base {
     long launches = 0;    // kernels launched (or replayed) in total
     int have_ck = 0;
     std::vector<int> res_fwd, res_adj; // per-sample resets of the last calls
-    virtual ~Base() {}
+    virtual ~Base()
+    {
+    }
 };
 
 template <class T> struct Ctx : Base {
@@ -157,7 +163,10 @@ template <class T> struct Ctx : Base {
         }
         return m;
     }
-    DSprings<T> springs() const { return DSprings<T>{spr_off, spr_v, spr_a, spr_k}; }
+    DSprings<T> springs() const
+    {
+        return DSprings<T>{spr_off, spr_v, spr_a, spr_k};
+    }
 };
 
 } // namespace
@@ -166,7 +175,8 @@ struct ed_gpu {
     Base *b;
 };
 
-namespace {
+namespace
+{
 
 template <class P> static int dalloc(Base &c, P **p, size_t count, ed_err *err)
 {
@@ -212,12 +222,24 @@ template <class T> struct Traffic {
     static constexpr double S = sizeof(T);
     // per (sample, vertex) of k_vec: the step reads x, x_prev, g, D^-1 and
     // writes x_new (21 S), else x is read (3 S); b is read (3 S) and g written (3 S)
-    static double vec(bool step, bool lin) { return (step ? 21 : 3) * S + (lin ? 3 * S : 0) + 3 * S; }
+    static double vec(bool step, bool lin)
+    {
+        return (step ? 21 : 3) * S + (lin ? 3 * S : 0) + 3 * S;
+    }
     // per (sample, tet) of the tet kernels: indices, Bm, vol, k, gathered
     // vectors, then the 12 results (atomic: load + store; gather: store)
-    static double tet(int nvec, bool gather) { return 16 + 11 * S + 12 * S * nvec + (gather ? 12 : 24) * S; }
-    static double spring(int nvec) { return 4 + 4 * S + 3 * S * nvec + 6 * S; }
-    static double gatherk(int nv, int nt) { return nv * (8 + 6 * S) + 4.0 * nt * (4 + 3 * S); }
+    static double tet(int nvec, bool gather)
+    {
+        return 16 + 11 * S + 12 * S * nvec + (gather ? 12 : 24) * S;
+    }
+    static double spring(int nvec)
+    {
+        return 4 + 4 * S + 3 * S * nvec + 6 * S;
+    }
+    static double gatherk(int nv, int nt)
+    {
+        return nv * (8 + 6 * S) + 4.0 * nt * (4 + 3 * S);
+    }
 };
 
 // One pass of a tet kernel over all samples: energy + gradient at x into g
@@ -235,13 +257,17 @@ static int tet_pass(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, ed_e
     DSprings<T> sp = c.springs();
     int rc;
     if (!hvp && c.gather)
-        rc = launch(c, k_tet_grad<T, true>, gt, TPB_T, bytes, err, c.ctl, m, sp, x, g, c.contrib, (int)nbt);
+        rc = launch(c, k_tet_grad<T, true>, gt, TPB_T, bytes, err, c.ctl, m, sp, x, g, c.contrib,
+                    (int)nbt);
     else if (!hvp)
-        rc = launch(c, k_tet_grad<T, false>, gt, TPB_T, bytes, err, c.ctl, m, sp, x, g, c.contrib, (int)nbt);
+        rc = launch(c, k_tet_grad<T, false>, gt, TPB_T, bytes, err, c.ctl, m, sp, x, g, c.contrib,
+                    (int)nbt);
     else if (c.gather)
-        rc = launch(c, k_tet_hvp<T, true>, gt, TPB_T, bytes, err, c.ctl, m, sp, xfix, x, g, c.contrib, (int)nbt);
+        rc = launch(c, k_tet_hvp<T, true>, gt, TPB_T, bytes, err, c.ctl, m, sp, xfix, x, g,
+                    c.contrib, (int)nbt);
     else
-        rc = launch(c, k_tet_hvp<T, false>, gt, TPB_T, bytes, err, c.ctl, m, sp, xfix, x, g, c.contrib, (int)nbt);
+        rc = launch(c, k_tet_hvp<T, false>, gt, TPB_T, bytes, err, c.ctl, m, sp, xfix, x, g,
+                    c.contrib, (int)nbt);
     if (rc)
         return -1;
     if (!c.gather)
@@ -262,8 +288,8 @@ template <class T> static int iteration(Ctx<T> &c, int mode, ed_err *err)
                err, c.ctl, xc, xp, gcur, (const T *)c.Dinv, xn, gnew, b, nv) ||
         tet_pass(c, mode, vfixed(c.xa, 1, 0), xn, gnew, err))
         return -1;
-    return launch(c, k_decide, dim3(nblk(J, TPB_S)), TPB_S, (double)J * 2 * sizeof(SampleCtl),
-                  err, c.ctl, (const Params *)c.prm, J);
+    return launch(c, k_decide, dim3(nblk(J, TPB_S)), TPB_S, (double)J * 2 * sizeof(SampleCtl), err,
+                  c.ctl, (const Params *)c.prm, J);
 }
 
 // Captures GRAPH_BLOCK iterations into c.gexec[mode], once: every kernel
@@ -339,15 +365,14 @@ template <class T> static int jacobi_blocks(Ctx<T> &c, VRef<T> x, ed_err *err)
                (double)J * nt * (16 + 23 * S + 72 * S) + J * 9.0 * nv * S, err, c.ctl, c.mesh(),
                c.springs(), x, c.Dinv, (int)nbt))
         return -1;
-    return launch(c, k_invert<T>, dim3(nblk(nv, TPB), J), TPB, (double)J * nv * 18 * S, err,
-                  c.ctl, c.Dinv, nv, c.nfallback);
+    return launch(c, k_invert<T>, dim3(nblk(nv, TPB), J), TPB, (double)J * nv * 18 * S, err, c.ctl,
+                  c.Dinv, nv, c.nfallback);
 }
 
 // Energy (forward) or quadratic (adjoint) evaluation at a start state:
 // g = -b at x (-b.x into En), then the tet kernel's part.
 template <class T>
-static int evaluate(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, const T *b,
-                    ed_err *err)
+static int evaluate(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, const T *b, ed_err *err)
 {
     typedef Traffic<T> Tr;
     const int J = c.J, nv = c.nv;
@@ -388,8 +413,7 @@ static int upload_params(Ctx<T> &c, const ed_cheb_params *p, int iters, double t
 
 // ---- the calls -----------------------------------------------------------------
 
-template <class T>
-static int create(Ctx<T> &c, const ed_system *sys, ed_err *err)
+template <class T> static int create(Ctx<T> &c, const ed_system *sys, ed_err *err)
 {
     const ed_mesh *m = sys->mesh;
     const ed_dataset *ds = sys->ds;
@@ -433,7 +457,8 @@ static int create(Ctx<T> &c, const ed_system *sys, ed_err *err)
             for (int a = 0; a < 4; a++)
                 ent[fill[m->tet[4 * (size_t)t + a]]++] = 4 * t + a;
         if (dalloc(c, &c.vptr, nv + 1, err) || dalloc(c, &c.vent, 4 * (size_t)nt, err) ||
-            upload(c.vptr, ptr.data(), nv + 1, err) || upload(c.vent, ent.data(), 4 * (size_t)nt, err))
+            upload(c.vptr, ptr.data(), nv + 1, err) ||
+            upload(c.vent, ent.data(), 4 * (size_t)nt, err))
             return -1;
     }
     // springs, markers, f_ext
@@ -470,8 +495,8 @@ static int create(Ctx<T> &c, const ed_system *sys, ed_err *err)
             dalloc(c, &c.spr_a, sa.size(), err) || dalloc(c, &c.spr_k, sk.size(), err) ||
             dalloc(c, &c.mk_off, J + 1, err) || dalloc(c, &c.mk_v, mv.size(), err) ||
             dalloc(c, &c.mk_y, my.size(), err) || dalloc(c, &c.fext, n * J, err) ||
-            upload(c.spr_off, soff.data(), J + 1, err) || upload(c.mk_off, moff.data(), J + 1, err) ||
-            upload(c.fext, fe.data(), n * J, err))
+            upload(c.spr_off, soff.data(), J + 1, err) ||
+            upload(c.mk_off, moff.data(), J + 1, err) || upload(c.fext, fe.data(), n * J, err))
             return -1;
         if ((sv.size() && (upload(c.spr_v, sv.data(), sv.size(), err) ||
                            upload(c.spr_a, sa.data(), sa.size(), err) ||
@@ -518,11 +543,9 @@ static int create(Ctx<T> &c, const ed_system *sys, ed_err *err)
     return 0;
 }
 
-template <class T>
-static int set_variant(Ctx<T> &c, int gather, int graphs, ed_err *err)
+template <class T> static int set_variant(Ctx<T> &c, int gather, int graphs, ed_err *err)
 {
-    if (gather && !c.contrib &&
-        dalloc(c, &c.contrib, 12 * (size_t)c.nt * c.J, err))
+    if (gather && !c.contrib && dalloc(c, &c.contrib, 12 * (size_t)c.nt * c.J, err))
         return -1;
     if (gather != c.gather)
         drop_graphs(c); // the captured kernels differ
@@ -628,8 +651,8 @@ static int forward_trial(Ctx<T> &c, const double *k, int iters, const ed_cheb_pa
         return -1;
     // trial state out of the pool, residual check, misfit
     VRef<T> XT = vfixed(c.xt, 1, 0);
-    if (launch(c, k_copy<T>, gv, TPB, (double)J * nv * 6 * S, err, c.ctl, vslot(c.P3, 3, S_XC),
-               XT, nv, 0) ||
+    if (launch(c, k_copy<T>, gv, TPB, (double)J * nv * 6 * S, err, c.ctl, vslot(c.P3, 3, S_XC), XT,
+               nv, 0) ||
         launch(c, k_dot<T>, gv, TPB, (double)J * nv * 3 * S, err, c.ctl, vslot(c.P2, 2, S_GC),
                vslot(c.P2, 2, S_GC), c.acc, (int)A_RES2, nv) ||
         (c.max_mk > 0 &&
@@ -675,12 +698,12 @@ static int gradient(Ctx<T> &c, const double *k, int iters, const ed_cheb_params 
     // fixed copy of the accepted x (keeps the adjoint graph's arguments
     // fixed), r = S^T (S x - y), |r|^2
     if (launch(c, k_reset, gs, TPB_S, 0, err, c.ctl, J) ||
-        launch(c, k_copy<T>, gv, TPB, (double)J * nv * 6 * S, err, c.ctl, vfixed(c.x, 1, 0), XA,
-               nv, 0) ||
+        launch(c, k_copy<T>, gv, TPB, (double)J * nv * 6 * S, err, c.ctl, vfixed(c.x, 1, 0), XA, nv,
+               0) ||
         (c.max_mk > 0 &&
-         launch(c, k_misfit<T>, dim3(nblk(c.max_mk, TPB), J), TPB,
-                (double)c.nmk * (4 + 24 + 9 * S), err, c.ctl, (const int *)c.mk_off,
-                (const int *)c.mk_v, (const double *)c.mk_y, XA, c.r, c.acc, (int)A_MIS, nv)) ||
+         launch(c, k_misfit<T>, dim3(nblk(c.max_mk, TPB), J), TPB, (double)c.nmk * (4 + 24 + 9 * S),
+                err, c.ctl, (const int *)c.mk_off, (const int *)c.mk_v, (const double *)c.mk_y, XA,
+                c.r, c.acc, (int)A_MIS, nv)) ||
         launch(c, k_dot<T>, gv, TPB, (double)J * nv * 3 * S, err, c.ctl, R, R, c.acc, (int)A_RN2,
                nv) ||
         launch(c, k_adj_begin, gs, TPB_S, 0, err, c.ctl, (const double *)c.acc,
@@ -725,7 +748,8 @@ template <class T> static int checkpoint(Ctx<T> &c, int save, ed_err *err)
     size_t b = sizeof(T) * c.n * c.J;
     if (!save && !c.have_ck)
         return ed_errf(err, "GPU: checkpoint restore without a saved checkpoint");
-    CK(cudaMemcpyAsync(save ? c.ck_x : c.x, save ? c.x : c.ck_x, b, cudaMemcpyDeviceToDevice, c.st));
+    CK(cudaMemcpyAsync(save ? c.ck_x : c.x, save ? c.x : c.ck_x, b, cudaMemcpyDeviceToDevice,
+                       c.st));
     CK(cudaMemcpyAsync(save ? c.ck_xprev : c.xprev, save ? c.xprev : c.ck_xprev, b,
                        cudaMemcpyDeviceToDevice, c.st));
     CK(cudaMemcpyAsync(save ? c.ck_lam : c.lam, save ? c.lam : c.ck_lam, b,
@@ -848,10 +872,9 @@ extern "C" int ed_gpu_download_lam(ed_gpu *g, double **lam, ed_err *err)
     return DISPATCH(g, f);
 }
 
-extern "C" int ed_gpu_forward_trial(ed_gpu *g, const double *k, int iters,
-                                    const ed_cheb_params *p, int eta_opt, double eta_fixed,
-                                    double eta0, double *misfit, double *eta_used, int *ok,
-                                    ed_err *err)
+extern "C" int ed_gpu_forward_trial(ed_gpu *g, const double *k, int iters, const ed_cheb_params *p,
+                                    int eta_opt, double eta_fixed, double eta0, double *misfit,
+                                    double *eta_used, int *ok, ed_err *err)
 {
     auto f = [&](auto &c) {
         return forward_trial(c, k, iters, p, eta_opt, eta_fixed, eta0, misfit, eta_used, ok, err);
