@@ -35,9 +35,18 @@ typedef struct ed_gpu ed_gpu;
  * kernels in float (the ed_k_*_f instantiations); energies, misfits and
  * dot products are always accumulated in double (see gpu_solver.cu for the
  * float-mode safeguards). All states start at the rest shape, lam at 0.
- * The environment variables EDBENCH_GPU_SCATTER (atomic|gather) and
- * EDBENCH_GPU_GRAPHS (0|1) preset ed_gpu_configure. */
+ * The device numbers vertices along a Morton curve of the rest shape and
+ * tets by their lowest vertex (memory locality; gpu_solver.cu, renumber);
+ * inputs and outputs stay in the mesh's numbering.
+ * The environment variables EDBENCH_GPU_ORDER (morton|mesh: keep the
+ * mesh's numbering), EDBENCH_GPU_SCATTER (atomic|gather) and
+ * EDBENCH_GPU_GRAPHS (0|1) preset the layout and ed_gpu_configure; another
+ * value is an error. */
 int ed_gpu_create(ed_gpu **g, const ed_system *sys, int use_float, ed_err *err);
+/* The same without the environment: order_mesh = 1 keeps the mesh's
+ * numbering on the device; atomics and graphs (configure to change). */
+int ed_gpu_create_ordered(ed_gpu **g, const ed_system *sys, int use_float, int order_mesh,
+                          ed_err *err);
 void ed_gpu_destroy(ed_gpu *g);
 
 /* Host <-> device states: x (accepted), xprev, lam; arrays of J host
@@ -94,8 +103,8 @@ void ed_gpu_get_resets(const ed_gpu *g, int *forward_resets, int *adjoint_resets
 
 /* Implementation variants, for the benchmark:
  *   gather = 0: per-tet results scattered with atomicAdd into per-vertex
- *               vectors; 1: per-tet results stored, then gathered per vertex
- *               through a vertex -> (tet, corner) table (no atomics);
+ *               vectors; 1: per-tet results stored in per-vertex runs of
+ *               corner slots, then summed per vertex (no atomics);
  *   graphs = 1: the inner loop is replayed from CUDA graphs (blocks of
  *               iterations), 0: plain launches. */
 int ed_gpu_configure(ed_gpu *g, int gather, int graphs, ed_err *err);

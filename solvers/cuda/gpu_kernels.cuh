@@ -114,8 +114,9 @@ template <class T> __device__ __forceinline__ T *at(VRef<T> r, const SampleCtl *
 
 // Shared mesh data (one copy for all samples).
 template <class T> struct DMesh {
-    const int4 *tet; // 4 vertex indices per tet
-    const T *Bm;     // Dm^-1, structure of arrays: Bm[e * nt + t]
+    const int4 *tet;  // 4 vertex indices per tet
+    const int4 *cpos; // gather variant: the corner slots of the tet's 4 results
+    const T *Bm;      // Dm^-1, structure of arrays: Bm[e * nt + t]
     const T *vol;
     const T *k; // the parameters of the current call
     int nt, nv;
@@ -313,11 +314,13 @@ __global__ void __launch_bounds__(TPB)
     block_add(e, ea, &c->En, &c->Eabs);
 }
 
-// Gather variant: g[v] += sum over the tets at v of their stored results.
+// Gather variant: g[v] += sum over the tets at v of their stored results,
+// which the tet kernels wrote into v's run of corner slots
+// [vptr[v], vptr[v+1]) (3 values per slot, contiguous).
 template <class T>
 __global__ void __launch_bounds__(TPB)
-    k_gather(SampleCtl *ctl, const int *__restrict__ vptr, const int *__restrict__ vent,
-             const T *__restrict__ contrib, VRef<T> gr, int nv, int nt)
+    k_gather(SampleCtl *ctl, const int *__restrict__ vptr, const T *__restrict__ contrib,
+             VRef<T> gr, int nv, int nt)
 {
     int j = blockIdx.y;
     SampleCtl *c = ctl + j;
@@ -328,11 +331,12 @@ __global__ void __launch_bounds__(TPB)
         return;
     const T *cj = contrib + (size_t)j * 12 * nt;
     T s0 = 0, s1 = 0, s2 = 0;
-    for (int q = vptr[v]; q < vptr[v + 1]; q++) {
-        int te = vent[q], t = te >> 2, a = te & 3;
-        s0 += cj[(size_t)(3 * a + 0) * nt + t];
-        s1 += cj[(size_t)(3 * a + 1) * nt + t];
-        s2 += cj[(size_t)(3 * a + 2) * nt + t];
+    const int q1 = vptr[v + 1];
+#pragma unroll 4
+    for (int q = vptr[v]; q < q1; q++) {
+        s0 += cj[3 * (size_t)q + 0];
+        s1 += cj[3 * (size_t)q + 1];
+        s2 += cj[3 * (size_t)q + 2];
     }
     T *g = at(gr, c, j, 3 * (size_t)nv) + 3 * (size_t)v;
     g[0] += s0;
@@ -363,6 +367,15 @@ template <class T> __device__ __forceinline__ void gather12(const T *x, const in
     for (int a = 0; a < 4; a++)
         for (int i = 0; i < 3; i++)
             xs[3 * a + i] = x[3 * (size_t)vv[a] + i];
+}
+
+// Gather variant: a tet's 4 corner results into their slots.
+template <class T> __device__ __forceinline__ void store_corners(T *cj, int4 pos, const T *o)
+{
+    const int p[4] = {pos.x, pos.y, pos.z, pos.w};
+    for (int a = 0; a < 4; a++)
+        for (int i = 0; i < 3; i++)
+            cj[3 * (size_t)p[a] + i] = o[3 * a + i];
 }
 
 // Energy and gradient at x (ed_system_energy without the linear term, which
@@ -405,9 +418,10 @@ __global__ void __launch_bounds__(TPB_T) k_tet_grad(SampleCtl *ctl, DMesh<T> m, 
             else
                 e += ed;
             if (GATHER) {
-                T *cj = contrib + (size_t)j * 12 * m.nt;
-                for (int q = 0; q < 12; q++)
-                    cj[(size_t)q * m.nt + t] = bad ? (T)0 : gl[q];
+                if (bad)
+                    for (int q = 0; q < 12; q++)
+                        gl[q] = 0;
+                store_corners(contrib + (size_t)j * 12 * m.nt, m.cpos[t], gl);
             } else if (!bad) {
                 for (int a = 0; a < 4; a++)
                     for (int i = 0; i < 3; i++)
@@ -463,9 +477,7 @@ __global__ void __launch_bounds__(TPB_T)
             q += qt;
             qa += fabs(qt);
             if (GATHER) {
-                T *cj = contrib + (size_t)j * 12 * m.nt;
-                for (int i = 0; i < 12; i++)
-                    cj[(size_t)i * m.nt + t] = o[i];
+                store_corners(contrib + (size_t)j * 12 * m.nt, m.cpos[t], o);
             } else {
                 for (int a = 0; a < 4; a++)
                     for (int i = 0; i < 3; i++)

@@ -38,6 +38,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include <algorithm>
+#include <cstdint>
 #include <vector>
 
 extern "C" {
@@ -84,6 +86,9 @@ struct Base {
     long launches = 0;    // kernels launched (or replayed) in total
     int have_ck = 0;
     std::vector<int> res_fwd, res_adj; // per-sample resets of the last calls
+    // The device numbering (see renumber()): device vertex i is the mesh's
+    // vertex v_old[i], device tet t is the mesh's tet t_old[t].
+    std::vector<int> v_old, v_new, t_old;
     virtual ~Base()
     {
     }
@@ -94,8 +99,9 @@ template <class T> struct Ctx : Base {
     int4 *tet = nullptr;
     T *Bm = nullptr, *vol = nullptr, *k = nullptr;
     double base[3], dir[3];
-    int *vptr = nullptr, *vent = nullptr;
-    T *contrib = nullptr; // gather variant: 12 nt per sample
+    int *vptr = nullptr;  // gather variant: vertex v's corners are [vptr[v], vptr[v+1])
+    int4 *cpos = nullptr; // gather variant: each tet corner's slot in that list
+    T *contrib = nullptr; // gather variant: 3 values per corner slot, 12 nt per sample
     int *spr_off = nullptr, *spr_v = nullptr;
     T *spr_a = nullptr, *spr_k = nullptr;
     int *mk_off = nullptr, *mk_v = nullptr;
@@ -150,6 +156,7 @@ template <class T> struct Ctx : Base {
     {
         DMesh<T> m;
         m.tet = tet;
+        m.cpos = cpos;
         m.Bm = Bm;
         m.vol = vol;
         m.k = k;
@@ -227,18 +234,21 @@ template <class T> struct Traffic {
         return (step ? 21 : 3) * S + (lin ? 3 * S : 0) + 3 * S;
     }
     // per (sample, tet) of the tet kernels: indices, Bm, vol, k, gathered
-    // vectors, then the 12 results (atomic: load + store; gather: store)
+    // vectors, then the 12 results (atomic: load + store; gather: the
+    // corner slots, then store)
     static double tet(int nvec, bool gather)
     {
-        return 16 + 11 * S + 12 * S * nvec + (gather ? 12 : 24) * S;
+        return 16 + 11 * S + 12 * S * nvec + (gather ? 16 + 12 * S : 24 * S);
     }
     static double spring(int nvec)
     {
         return 4 + 4 * S + 3 * S * nvec + 6 * S;
     }
+    // per sample of k_gather: the slot range and g (load + store) per
+    // vertex, the 3 stored values per corner slot
     static double gatherk(int nv, int nt)
     {
-        return nv * (8 + 6 * S) + 4.0 * nt * (4 + 3 * S);
+        return nv * (8 + 6 * S) + 4.0 * nt * 3 * S;
     }
 };
 
@@ -273,7 +283,7 @@ static int tet_pass(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, ed_e
     if (!c.gather)
         return 0;
     return launch(c, k_gather<T>, dim3(nblk(nv, TPB), J), TPB, (double)J * Tr::gatherk(nv, nt), err,
-                  c.ctl, (const int *)c.vptr, (const int *)c.vent, (const T *)c.contrib, g, nv, nt);
+                  c.ctl, (const int *)c.vptr, (const T *)c.contrib, g, nv, nt);
 }
 
 // One inner iteration for all samples (mode 0 forward, 1 adjoint).
@@ -387,7 +397,7 @@ static int evaluate(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, cons
 template <class T> static int upload_k(Ctx<T> &c, const double *k, ed_err *err)
 {
     for (int t = 0; t < c.nt; t++)
-        c.h_k[t] = (T)k[t];
+        c.h_k[t] = (T)k[c.t_old[t]];
     CK(cudaMemcpyAsync(c.k, c.h_k, sizeof(T) * c.nt, cudaMemcpyHostToDevice, c.st));
     return 0;
 }
@@ -413,7 +423,71 @@ static int upload_params(Ctx<T> &c, const ed_cheb_params *p, int iters, double t
 
 // ---- the calls -----------------------------------------------------------------
 
-template <class T> static int create(Ctx<T> &c, const ed_system *sys, ed_err *err)
+// Spreads the low 21 bits of x to every third bit (for a Morton key).
+static uint64_t spread3(uint64_t x)
+{
+    uint64_t r = 0;
+    for (int b = 0; b < 21; b++)
+        r |= ((x >> b) & 1u) << (3 * b);
+    return r;
+}
+
+// The device numbering. The tet kernels gather their 4 vertices' vectors
+// and k_gather reads each vertex's corner results; the memory sectors a
+// warp touches depend on how close neighbours are in memory. A mesher's
+// numbering need not be local: in a Gmsh teddy, a warp of 32 consecutive
+// tets touches about 150 bytes of 32-byte sectors per tet to read its
+// positions (in float), against about 20 after renumbering. So vertices
+// are renumbered along a Morton (Z-order) curve of their rest positions,
+// and tets sorted by their lowest new vertex (ties in file order).
+// order_mesh keeps the file's numbering (for comparison). Results are the
+// same up to the order of floating-point sums.
+static void renumber(Base &c, const ed_mesh *m, int order_mesh)
+{
+    const int nv = m->nv, nt = m->nt;
+    c.v_old.resize(nv);
+    c.v_new.resize(nv);
+    c.t_old.resize(nt);
+    for (int v = 0; v < nv; v++)
+        c.v_old[v] = v;
+    for (int t = 0; t < nt; t++)
+        c.t_old[t] = t;
+    if (!order_mesh) {
+        double lo[3], hi[3];
+        for (int i = 0; i < 3; i++)
+            lo[i] = hi[i] = m->X[i];
+        for (int v = 0; v < nv; v++)
+            for (int i = 0; i < 3; i++) {
+                lo[i] = std::min(lo[i], m->X[3 * (size_t)v + i]);
+                hi[i] = std::max(hi[i], m->X[3 * (size_t)v + i]);
+            }
+        std::vector<uint64_t> key(nv);
+        for (int v = 0; v < nv; v++) {
+            uint64_t k = 0;
+            for (int i = 0; i < 3; i++) {
+                double f = hi[i] > lo[i] ? (m->X[3 * (size_t)v + i] - lo[i]) / (hi[i] - lo[i]) : 0;
+                k |= spread3((uint64_t)(f * 2097151.0)) << i;
+            }
+            key[v] = k;
+        }
+        std::stable_sort(c.v_old.begin(), c.v_old.end(),
+                         [&](int a, int b) { return key[a] < key[b]; });
+    }
+    for (int v = 0; v < nv; v++)
+        c.v_new[c.v_old[v]] = v;
+    if (!order_mesh) {
+        std::vector<int> low(nt);
+        for (int t = 0; t < nt; t++) {
+            const int *q = m->tet + 4 * (size_t)t;
+            low[t] = std::min(std::min(c.v_new[q[0]], c.v_new[q[1]]),
+                              std::min(c.v_new[q[2]], c.v_new[q[3]]));
+        }
+        std::stable_sort(c.t_old.begin(), c.t_old.end(),
+                         [&](int a, int b) { return low[a] < low[b]; });
+    }
+}
+
+template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_mesh, ed_err *err)
 {
     const ed_mesh *m = sys->mesh;
     const ed_dataset *ds = sys->ds;
@@ -430,35 +504,45 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, ed_err *er
         c.base[i] = ds->mat.base[i];
         c.dir[i] = ds->mat.dir[i];
     }
-    // mesh
+    // mesh, in the device numbering
+    renumber(c, m, order_mesh);
+    const std::vector<int> &v_new = c.v_new, &v_old = c.v_old, &t_old = c.t_old;
     {
         std::vector<int4> tv(nt);
         std::vector<T> bm(9 * (size_t)nt), vol(nt);
         for (int t = 0; t < nt; t++) {
-            const int *q = m->tet + 4 * (size_t)t;
-            tv[t] = make_int4(q[0], q[1], q[2], q[3]);
+            const int *q = m->tet + 4 * (size_t)t_old[t];
+            tv[t] = make_int4(v_new[q[0]], v_new[q[1]], v_new[q[2]], v_new[q[3]]);
             for (int e = 0; e < 9; e++)
-                bm[(size_t)e * nt + t] = (T)m->Bm[9 * (size_t)t + e];
-            vol[t] = (T)m->vol[t];
+                bm[(size_t)e * nt + t] = (T)m->Bm[9 * (size_t)t_old[t] + e];
+            vol[t] = (T)m->vol[t_old[t]];
         }
         if (dalloc(c, &c.tet, nt, err) || dalloc(c, &c.Bm, 9 * (size_t)nt, err) ||
             dalloc(c, &c.vol, nt, err) || dalloc(c, &c.k, nt, err) ||
             upload(c.tet, tv.data(), nt, err) || upload(c.Bm, bm.data(), 9 * (size_t)nt, err) ||
             upload(c.vol, vol.data(), nt, err))
             return -1;
-        // vertex -> (tet, corner) table for the gather variant
-        std::vector<int> ptr(nv + 1, 0), ent(4 * (size_t)nt);
-        for (size_t q = 0; q < 4 * (size_t)nt; q++)
-            ptr[m->tet[q] + 1]++;
+        // gather variant: the corners at each vertex get consecutive slots
+        // (in tet order), so that k_gather reads each vertex's results as
+        // one contiguous run
+        std::vector<int> ptr(nv + 1, 0);
+        for (int t = 0; t < nt; t++) {
+            const int4 q = tv[t];
+            ptr[q.x + 1]++, ptr[q.y + 1]++, ptr[q.z + 1]++, ptr[q.w + 1]++;
+        }
         for (int v = 0; v < nv; v++)
             ptr[v + 1] += ptr[v];
         std::vector<int> fill(ptr.begin(), ptr.end() - 1);
-        for (int t = 0; t < nt; t++)
-            for (int a = 0; a < 4; a++)
-                ent[fill[m->tet[4 * (size_t)t + a]]++] = 4 * t + a;
-        if (dalloc(c, &c.vptr, nv + 1, err) || dalloc(c, &c.vent, 4 * (size_t)nt, err) ||
-            upload(c.vptr, ptr.data(), nv + 1, err) ||
-            upload(c.vent, ent.data(), 4 * (size_t)nt, err))
+        std::vector<int4> cp(nt);
+        for (int t = 0; t < nt; t++) {
+            const int4 q = tv[t];
+            cp[t].x = fill[q.x]++;
+            cp[t].y = fill[q.y]++;
+            cp[t].z = fill[q.z]++;
+            cp[t].w = fill[q.w]++;
+        }
+        if (dalloc(c, &c.vptr, nv + 1, err) || dalloc(c, &c.cpos, nt, err) ||
+            upload(c.vptr, ptr.data(), nv + 1, err) || upload(c.cpos, cp.data(), nt, err))
             return -1;
     }
     // springs, markers, f_ext
@@ -470,13 +554,13 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, ed_err *er
         for (int j = 0; j < J; j++) {
             const ed_sample *s = &ds->samples[j];
             for (int q = 0; q < s->nspring; q++) {
-                sv.push_back(s->spring_v[q]);
+                sv.push_back(v_new[s->spring_v[q]]);
                 for (int i = 0; i < 3; i++)
                     sa.push_back((T)s->anchor[3 * q + i]);
                 sk.push_back((T)s->stiffness[q]);
             }
             for (int q = 0; q < s->nmarker; q++) {
-                mv.push_back(s->marker_v[q]);
+                mv.push_back(v_new[s->marker_v[q]]);
                 for (int i = 0; i < 3; i++)
                     my.push_back(s->marker[3 * q + i]);
             }
@@ -486,8 +570,10 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, ed_err *er
                 c.max_spr = s->nspring;
             if (s->nmarker > c.max_mk)
                 c.max_mk = s->nmarker;
-            for (size_t i = 0; i < n; i++)
-                fe[(size_t)j * n + i] = (T)sys->fext[j][i];
+            for (int v = 0; v < nv; v++)
+                for (int i = 0; i < 3; i++)
+                    fe[(size_t)j * n + 3 * (size_t)v + i] =
+                        (T)sys->fext[j][3 * (size_t)v_old[v] + i];
         }
         c.nspr = soff[J];
         c.nmk = moff[J];
@@ -528,8 +614,9 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, ed_err *er
     {
         std::vector<T> X(Jn);
         for (int j = 0; j < J; j++)
-            for (size_t i = 0; i < n; i++)
-                X[(size_t)j * n + i] = (T)m->X[i];
+            for (int v = 0; v < nv; v++)
+                for (int i = 0; i < 3; i++)
+                    X[(size_t)j * n + 3 * (size_t)v + i] = (T)m->X[3 * (size_t)v_old[v] + i];
         if (upload(c.x, X.data(), Jn, err) || upload(c.xprev, X.data(), Jn, err) ||
             upload(c.xt, X.data(), Jn, err))
             return -1;
@@ -562,15 +649,17 @@ static int states_io(Ctx<T> &c, double *const *h, T *d, int to_device, ed_err *e
     for (int j = 0; j < c.J; j++) {
         T *dj = d + (size_t)j * c.n;
         if (to_device) {
-            for (size_t i = 0; i < c.n; i++)
-                buf[i] = (T)h[j][i];
+            for (int v = 0; v < c.nv; v++)
+                for (int i = 0; i < 3; i++)
+                    buf[3 * (size_t)v + i] = (T)h[j][3 * (size_t)c.v_old[v] + i];
             CK(cudaMemcpyAsync(dj, buf.data(), sizeof(T) * c.n, cudaMemcpyHostToDevice, c.st));
             CK(cudaStreamSynchronize(c.st));
         } else {
             CK(cudaMemcpyAsync(buf.data(), dj, sizeof(T) * c.n, cudaMemcpyDeviceToHost, c.st));
             CK(cudaStreamSynchronize(c.st));
-            for (size_t i = 0; i < c.n; i++)
-                h[j][i] = (double)buf[i];
+            for (int v = 0; v < c.nv; v++)
+                for (int i = 0; i < 3; i++)
+                    h[j][3 * (size_t)c.v_old[v] + i] = (double)buf[3 * (size_t)v + i];
         }
     }
     return 0;
@@ -728,7 +817,7 @@ static int gradient(Ctx<T> &c, const double *k, int iters, const ed_cheb_params 
     if (finish_call(c, 0, err))
         return -1;
     for (int t = 0; t < nt; t++)
-        grad[t] = c.h_grad[t];
+        grad[c.t_old[t]] = c.h_grad[t];
     for (int j = 0; j < J; j++)
         if (ok)
             ok[j] = c.h_out[j].ok;
@@ -782,7 +871,8 @@ extern "C" int ed_gpu_available(char *name, size_t n, double *peak_gbs, char *wh
 }
 #endif
 
-extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, ed_err *err)
+extern "C" int ed_gpu_create_ordered(ed_gpu **gp, const ed_system *sys, int use_float,
+                                     int order_mesh, ed_err *err)
 {
     *gp = nullptr;
     char why[256];
@@ -808,19 +898,35 @@ extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, e
         Ctx<float> *c = new Ctx<float>();
         c->use_float = 1;
         g->b = c;
-        rc = create(*c, sys, err);
+        rc = create(*c, sys, order_mesh, err);
     } else {
         Ctx<double> *c = new Ctx<double>();
         g->b = c;
-        rc = create(*c, sys, err);
-    }
-    if (!rc) {
-        const char *sc = getenv("EDBENCH_GPU_SCATTER"), *gr = getenv("EDBENCH_GPU_GRAPHS");
-        int gather = sc && !strcmp(sc, "gather");
-        int graphs = gr ? atoi(gr) != 0 : 1;
-        rc = ed_gpu_configure(g, gather, graphs, err);
+        rc = create(*c, sys, order_mesh, err);
     }
     if (rc) {
+        ed_gpu_destroy(g);
+        return -1;
+    }
+    *gp = g;
+    return 0;
+}
+
+extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, ed_err *err)
+{
+    *gp = nullptr;
+    const char *ord = getenv("EDBENCH_GPU_ORDER"), *sc = getenv("EDBENCH_GPU_SCATTER"),
+               *gr = getenv("EDBENCH_GPU_GRAPHS");
+    if (ord && strcmp(ord, "mesh") && strcmp(ord, "morton"))
+        return ed_errf(err, "EDBENCH_GPU_ORDER: unknown value '%s' (mesh or morton)", ord);
+    if (sc && strcmp(sc, "atomic") && strcmp(sc, "gather"))
+        return ed_errf(err, "EDBENCH_GPU_SCATTER: unknown value '%s' (atomic or gather)", sc);
+    if (gr && strcmp(gr, "0") && strcmp(gr, "1"))
+        return ed_errf(err, "EDBENCH_GPU_GRAPHS: unknown value '%s' (0 or 1)", gr);
+    ed_gpu *g = nullptr;
+    if (ed_gpu_create_ordered(&g, sys, use_float, ord && !strcmp(ord, "mesh"), err))
+        return -1;
+    if (ed_gpu_configure(g, sc && !strcmp(sc, "gather"), gr ? atoi(gr) : 1, err)) {
         ed_gpu_destroy(g);
         return -1;
     }

@@ -27,6 +27,13 @@ int ed_gpu_create(ed_gpu **g, const ed_system *sys, int use_float, ed_err *err)
     return ed_errf(err, "GPU solver unavailable: %s", ED_NO_CUDA);
 }
 
+int ed_gpu_create_ordered(ed_gpu **g, const ed_system *sys, int use_float, int order_mesh,
+                          ed_err *err)
+{
+    (void)order_mesh;
+    return ed_gpu_create(g, sys, use_float, err);
+}
+
 void ed_gpu_destroy(ed_gpu *g)
 {
     (void)g;
