@@ -39,5 +39,6 @@ int cmd_fit(int argc, char **argv);
 int cmd_plot(int argc, char **argv);
 int cmd_diagnose(int argc, char **argv);
 int cmd_loop(int argc, char **argv);
+int cmd_bench_gpu(int argc, char **argv);
 
 #endif

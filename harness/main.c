@@ -21,6 +21,7 @@ static const char *usage =
     "  plot RUN... -o FILE.png|pdf|svg  convergence figure (objective vs time and iteration)\n"
     "  diagnose RUN           read a fit's residual: which effect does the model lack?\n"
     "  loop DIR --method M -o OUT  fit, diagnose, add the effect, refit (docs/effects.md)\n"
+    "  bench-gpu DIR -o FILE.csv   time the GPU inner solvers per memory layout\n"
     "\n"
     "'edbench COMMAND --help' describes each command's options.\n"
     "Common options: -v (details of inner solves), -vv (also each inner solve, per sample),\n"
@@ -82,6 +83,8 @@ static int run_command(const char *c, int argc, char **argv)
         return cmd_loop(argc - 1, argv + 1);
     if (strcmp(c, "gradcheck") == 0)
         return cmd_gradcheck(argc - 1, argv + 1);
+    if (strcmp(c, "bench-gpu") == 0)
+        return cmd_bench_gpu(argc - 1, argv + 1);
     fprintf(stderr, "edbench: unknown command '%s' (see 'edbench --help')\n", c);
     return 2;
 }

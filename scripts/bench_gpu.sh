@@ -9,7 +9,12 @@
 # BENCH_GPU_PRECISIONS the precisions ("double float"), BENCH_GPU_FIT_ARGS
 # extra fit options (e.g. "--P 1000" to leave out the watchdog's exact CPU
 # solves, which dominate the skull's wall time). A dataset already in
-# OUTDIR/NAME-data is reused. The watchdog may raise A and B (a long-range
+# OUTDIR/NAME-data is reused. Before the fits, `edbench bench-gpu` times
+# the inner solvers alone per memory layout (OUTDIR/NAME-layouts.csv;
+# BENCH_GPU_LAYOUT_ARGS, default "--outer 3", BENCH_GPU_LAYOUTS=0 skips
+# it), and each fit then runs in the fastest layout of its precision
+# (EDBENCH_GPU_ORDER / EDBENCH_GPU_SCATTER / EDBENCH_GPU_GRAPHS set from
+# it; without the table, the default layout). The watchdog may raise A and B (a long-range
 # backtrack doubles them), so the table gives s/iter both over all plain
 # iterations and over those still at A = B = 256.
 #   bash scripts/bench_gpu.sh EDBENCH [OUTDIR]
@@ -26,10 +31,32 @@ run() { # run NAME ITERS GENERATE-ARGS...
     [ -f "$OUT/$name-data/problem.json" ] || "${ED[@]}" generate "$@" -o "$OUT/$name-data" --force -q
     local t1=$(date +%s.%N)
     echo "bench-gpu: $name generated in $(python3 -c "print('%.1f' % ($t1 - $t0))") s"
-    for prec in ${BENCH_GPU_PRECISIONS:-double float}; do
-        t0=$(date +%s.%N)
+    local lay="$OUT/$name-layouts.csv" precs=${BENCH_GPU_PRECISIONS:-double float}
+    if [ "${BENCH_GPU_LAYOUTS:-1}" = 1 ]; then
+        local both=both
+        [ "$precs" = double ] && both=double
+        [ "$precs" = float ] && both=float
         # shellcheck disable=SC2086
-        "${ED[@]}" fit "$OUT/$name-data" --method type2-inexact --device gpu --precision $prec \
+        "${ED[@]}" bench-gpu "$OUT/$name-data" -o "$lay" --precision $both ${BENCH_GPU_LAYOUT_ARGS:---outer 3} ||
+            echo "bench-gpu: $name layouts failed"
+    fi
+    for prec in $precs; do
+        t0=$(date +%s.%N)
+        local envs
+        envs=$(python3 - "$lay" "$prec" <<'PY'
+import csv, os, sys
+if not os.path.exists(sys.argv[1]):
+    sys.exit(0)
+rows = [r for r in csv.DictReader(open(sys.argv[1])) if r["precision"] == sys.argv[2]]
+if rows:
+    best = min(rows, key=lambda r: float(r["outer_s"]))["layout"].split("-")
+    print("EDBENCH_GPU_ORDER=%s EDBENCH_GPU_SCATTER=%s EDBENCH_GPU_GRAPHS=%d" % (
+        best[0], best[1], 0 if best[-1] == "plain" else 1))
+PY
+)
+        echo "bench-gpu: $name $prec fit layout: ${envs:-default}"
+        # shellcheck disable=SC2086
+        env $envs "${ED[@]}" fit "$OUT/$name-data" --method type2-inexact --device gpu --precision $prec \
             --A 256 --B 256 --iters "$iters" ${BENCH_GPU_FIT_ARGS:-} -o "$OUT/$name-$prec" --force -q ||
             echo "bench-gpu: $name $prec failed"
         t1=$(date +%s.%N)
@@ -76,4 +103,20 @@ for name in ("teddy", "cube", "skull"):
               name, prec, nt, ds["samples"], info["iterations"], med(dt), med(fw), med(ad), rows[-1]["A"],
               med(dt256), len(dt256), fa[0], fa[1], info["obj_exact_final"] or float("nan"),
               info["k_rel_err_final"] or float("nan")))
+first = True
+for name in ("teddy", "cube", "skull"):
+    path = os.path.join(out, name + "-layouts.csv")
+    if not os.path.exists(path):
+        continue
+    if first:
+        print()
+        print("Inner solvers alone (edbench bench-gpu, at k0), per memory layout:")
+        print()
+        print("| problem | precision | layout | forward s | adjoint s | outer s | forward GB/s | adjoint GB/s | peak GB/s | misfit diff | gradient diff |")
+        print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+        first = False
+    for r in csv.DictReader(open(path)):
+        print("| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
+            name, r["precision"], r["layout"], r["forward_s"], r["adjoint_s"], r["outer_s"],
+            r["forward_gbs"], r["adjoint_gbs"], r["peak_gbs"], r["misfit_rel_diff"], r["grad_rel_diff"]))
 PY

@@ -1,0 +1,67 @@
+#!/usr/bin/env bash
+# One call on the GPU machine (through the bundle, scripts/device_bundle.sh),
+# for the GPU issue's table:
+#   1. test_gpu (the CUDA solvers against the CPU on the small cube);
+#   2. edbench bench-gpu per memory layout on each problem of
+#      $LAYOUT_PROBLEMS (default "teddy cube"; datasets carried as
+#      .carry/NAME-data.tar.xz, the teddy generated here otherwise, full
+#      size with 20 samples), options $LAYOUT_ARGS (default "--outer 3");
+#   3. unless LAYOUT_FITS=0: on the teddy, type2-inexact fits at A = B = 256
+#      in each precision for $LAYOUT_FIT_TIME seconds (default 30), in the
+#      fastest layout of the table, for s/iter and time to a k error;
+#   4. unless LAYOUT_AGREE=0: the small-teddy CPU/GPU agreement
+#      (tests/emu_fit_gpu.sh, type2-inexact).
+#   bash scripts/device_layouts.sh OUTDIR
+set -u
+cd "$(dirname "$0")/.."
+OUT=${1:?usage: device_layouts.sh OUTDIR}
+E="bash scripts/device_run.sh edbench"
+W=/tmp/edbench-layouts
+mkdir -p "$OUT" $W
+T0=$SECONDS
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
+lscpu | grep -E 'Model name|^CPU\(s\)'
+EDBENCH_GPU_BENCH_RES=0 timeout 120 bash scripts/device_run.sh test_gpu >"$OUT/test_gpu.log" 2>&1
+echo "test_gpu: exit $?, $(tail -n 1 "$OUT/test_gpu.log"), at $((SECONDS - T0)) s"
+best() { # best CSV PRECISION -> the environment of its fastest layout
+    python3 - "$@" <<'PY'
+import csv, sys
+rows = [r for r in csv.DictReader(open(sys.argv[1])) if r["precision"] == sys.argv[2]]
+if rows:
+    b = min(rows, key=lambda r: float(r["outer_s"]))["layout"].split("-")
+    print("EDBENCH_GPU_ORDER=%s EDBENCH_GPU_SCATTER=%s EDBENCH_GPU_GRAPHS=%d" % (b[0], b[1], 0 if b[-1] == "plain" else 1))
+PY
+}
+for p in ${LAYOUT_PROBLEMS:-teddy cube}; do
+    f=.carry/$p-data.tar.xz
+    if [ ! -f $W/$p-data/problem.json ]; then
+        if [ -f "$f" ]; then
+            tar -C $W -xJf "$f"
+        elif [ "$p" = teddy ]; then
+            $E generate teddy --samples 20 -o $W/teddy-data --force -q
+        fi
+    fi
+    echo "$p dataset ready at $((SECONDS - T0)) s"
+    # shellcheck disable=SC2086
+    $E bench-gpu $W/$p-data -o "$OUT/$p-layouts.csv" ${LAYOUT_ARGS:---outer 3} 2>&1 | tee "$OUT/$p-layouts.log"
+    echo "$p layouts done at $((SECONDS - T0)) s"
+done
+if [ "${LAYOUT_FITS:-1}" = 1 ] && [ -f "$OUT/teddy-layouts.csv" ]; then
+    for prec in float double; do
+        envs=$(best "$OUT/teddy-layouts.csv" $prec)
+        echo "teddy $prec fit in: ${envs:-the default layout}"
+        # shellcheck disable=SC2086
+        env $envs $E fit $W/teddy-data --method type2-inexact --device gpu --precision $prec \
+            --A 256 --B 256 --iters 100000 --time-limit "${LAYOUT_FIT_TIME:-30}" \
+            -o "$OUT/teddy-fit-$prec" --force -q >"$OUT/teddy-fit-$prec.log" 2>&1
+        echo "teddy $prec fit: exit $?, at $((SECONDS - T0)) s"
+        cut -d, -f1-4,8,9,12-15 "$OUT/teddy-fit-$prec/iterations.csv" | sed -n '1,4p;$p'
+    done
+fi
+if [ "${LAYOUT_AGREE:-1}" = 1 ]; then
+    OMP_NUM_THREADS=8 EMU_FIT_DATA="teddy --tets 8000 --samples 4" EMU_FIT_METHODS=type2-inexact \
+        timeout 200 bash tests/emu_fit_gpu.sh "$E" "$E" "$OUT/accept" >"$OUT/accept.log" 2>&1
+    echo "agreement: exit $?, at $((SECONDS - T0)) s"
+    tail -n 6 "$OUT/accept.log"
+fi
+echo "done at $((SECONDS - T0)) s"
