@@ -21,12 +21,14 @@
 
 typedef struct {
     const char *name;
-    int order_mesh, gather, graphs;
+    int order_mesh, gather, graphs, batch;
 } layout;
 
 static const layout layouts[] = {
-    {"morton-atomic", 0, 0, 1}, {"morton-gather", 0, 1, 1},       {"mesh-atomic", 1, 0, 1},
-    {"mesh-gather", 1, 1, 1},   {"morton-atomic-plain", 0, 0, 0},
+    {"morton-atomic", 0, 0, 1, 0},       {"morton-gather", 0, 1, 1, 0},
+    {"mesh-atomic", 1, 0, 1, 0},         {"mesh-gather", 1, 1, 1, 0},
+    {"morton-atomic-plain", 0, 0, 0, 0}, {"morton-atomic-batch", 0, 0, 1, 1},
+    {"morton-gather-batch", 0, 1, 1, 1},
 };
 #define NLAYOUT (int)(sizeof layouts / sizeof layouts[0])
 
@@ -58,7 +60,7 @@ static int run_variant(const ed_system *sys, const layout *L, int use_float,
         goto out;
     }
     if (ed_gpu_create_ordered(&g, sys, use_float, L->order_mesh, err) ||
-        ed_gpu_configure(g, L->gather, L->graphs, err))
+        ed_gpu_configure(g, L->gather, L->graphs, L->batch, err))
         goto out;
     for (int it = 0; it <= outer; it++) {
         if (it == 1)
@@ -106,6 +108,9 @@ int cmd_bench_gpu(int argc, char **argv)
                 "    mesh-atomic          the mesh file's numbering, atomic scatter\n"
                 "    mesh-gather          the mesh file's numbering, gather\n"
                 "    morton-atomic-plain  as morton-atomic, plain launches instead of CUDA graphs\n"
+                "    morton-atomic-batch  as morton-atomic, each tet block covering 4 samples\n"
+                "                         (2 in double) so that its mesh data is loaded once\n"
+                "    morton-gather-batch  the same with gather\n"
                 "  Appends nothing: FILE.csv is written anew, one row per variant as it is\n"
                 "  measured (bandwidth from the kernels' traffic model, mesh data counted\n"
                 "  per sample). Each row also gives its results' relative difference from\n"

@@ -50,8 +50,8 @@ if not os.path.exists(sys.argv[1]):
 rows = [r for r in csv.DictReader(open(sys.argv[1])) if r["precision"] == sys.argv[2]]
 if rows:
     best = min(rows, key=lambda r: float(r["outer_s"]))["layout"].split("-")
-    print("EDBENCH_GPU_ORDER=%s EDBENCH_GPU_SCATTER=%s EDBENCH_GPU_GRAPHS=%d" % (
-        best[0], best[1], 0 if best[-1] == "plain" else 1))
+    print("EDBENCH_GPU_ORDER=%s EDBENCH_GPU_SCATTER=%s EDBENCH_GPU_GRAPHS=%d EDBENCH_GPU_BATCH=%d" % (
+        best[0], best[1], 0 if best[-1] == "plain" else 1, 1 if best[-1] == "batch" else 0))
 PY
 )
         echo "bench-gpu: $name $prec fit layout: ${envs:-default}"

@@ -29,7 +29,7 @@ import csv, sys
 rows = [r for r in csv.DictReader(open(sys.argv[1])) if r["precision"] == sys.argv[2]]
 if rows:
     b = min(rows, key=lambda r: float(r["outer_s"]))["layout"].split("-")
-    print("EDBENCH_GPU_ORDER=%s EDBENCH_GPU_SCATTER=%s EDBENCH_GPU_GRAPHS=%d" % (b[0], b[1], 0 if b[-1] == "plain" else 1))
+    print("EDBENCH_GPU_ORDER=%s EDBENCH_GPU_SCATTER=%s EDBENCH_GPU_GRAPHS=%d EDBENCH_GPU_BATCH=%d" % (b[0], b[1], 0 if b[-1] == "plain" else 1, 1 if b[-1] == "batch" else 0))
 PY
 }
 for p in ${LAYOUT_PROBLEMS:-teddy cube}; do

@@ -13,14 +13,15 @@ trap 'rm -rf "$T"' EXIT
 pass=0
 fail=0
 ok() { if "$@"; then pass=$((pass + 1)); else fail=$((fail + 1)); echo "FAILED: $*" >&2; fi; }
-"$ED" generate cube --res 4 -o "$T/c" -q || exit 1
+# res 5: 750 tets, so the last block of 128 tets is partial
+"$ED" generate cube --res 5 -o "$T/c" -q || exit 1
 "$ED" bench-gpu "$T/c" -o "$T/b.csv" --A 40 --B 40 --outer 2 -q >"$T/out" 2>&1
 ok test $? -eq 0
 python3 - "$T/b.csv" <<'PY'
 import csv, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
-layouts = {"morton-atomic", "morton-gather", "mesh-atomic", "mesh-gather", "morton-atomic-plain"}
-assert len(rows) == 10, "%d rows" % len(rows)
+layouts = {"morton-atomic", "morton-gather", "mesh-atomic", "mesh-gather", "morton-atomic-plain", "morton-atomic-batch", "morton-gather-batch"}
+assert len(rows) == 14, "%d rows" % len(rows)
 for r in rows:
     tol = 1e-10 if r["precision"] == "double" else 1e-3
     assert r["layout"] in layouts, r["layout"]

@@ -7,8 +7,9 @@
  *   contraction) reproduce fs_gradient's elastic part: 1e-9 in double, 1e-3
  *   in float;
  * - checkpoint save / restore gives back the saved states exactly;
- * - both scatter variants (atomics, gather) and both launch modes (CUDA
- *   graphs, plain launches) give the same results.
+ * - both scatter variants (atomics, gather), both launch modes (CUDA
+ *   graphs, plain launches) and the tet kernels with samples batched per
+ *   block give the same results.
  * Then, for information only, the achieved bandwidth of full A = B = 256
  * outer iterations on a larger cube (EDBENCH_GPU_BENCH_RES, default 16; 0
  * skips it). Skips (77) without a usable GPU. Built against the host
@@ -374,7 +375,8 @@ static void bench(int res, const char *peak_name, double peak)
         for (int variant = 0; variant < 3; variant++) {
             int gather = variant == 1, graphs = variant != 2;
             ed_gpu *g = NULL;
-            if (ed_gpu_create(&g, &sys, prec, &err) || ed_gpu_configure(g, gather, graphs, &err)) {
+            if (ed_gpu_create(&g, &sys, prec, &err) ||
+                ed_gpu_configure(g, gather, graphs, 0, &err)) {
                 printf("bench: %s\n", err.msg);
                 ed_gpu_destroy(g);
                 continue;
@@ -455,20 +457,25 @@ int main(void)
     const tolerances td = {1e-10, 1e-10, 1e-10, 1e-9, 1e-9, "double"};
     const tolerances tf = {1e-3, 1e-4, 5e-3,
                            1e-3, 1e-3, "float"}; /* eta: ratio of noisy float dots */
-    for (int variant = 0; variant < 3; variant++) {
-        /* 0: atomics + graphs, 1: gather + graphs, 2: atomics, plain launches */
+    for (int variant = 0; variant < 5; variant++) {
+        /* 0: atomics + graphs, 1: gather + graphs, 2: atomics, plain launches,
+         * 3: atomics + graphs with samples batched per tet block, 4: the same
+         * with gather */
         for (int prec = 0; prec < 2; prec++) {
-            if (variant > 0 && prec == 1)
+            if ((variant == 1 || variant == 2) && prec == 1)
                 continue;
             ed_gpu *g = NULL;
             int rc = ed_gpu_create(&g, &sys, prec, &err);
             CHECK(rc == 0, "create: %s", err.msg);
             if (rc)
                 continue;
-            CHECK(ed_gpu_configure(g, variant == 1, variant != 2, &err) == 0, "configure: %s",
-                  err.msg);
-            printf("-- %s, %s, %s\n", prec ? "float" : "double",
-                   variant == 1 ? "gather" : "atomics", variant == 2 ? "plain launches" : "graphs");
+            CHECK(ed_gpu_configure(g, variant == 1 || variant == 4, variant != 2, variant >= 3,
+                                   &err) == 0,
+                  "configure: %s", err.msg);
+            printf("-- %s, %s, %s%s\n", prec ? "float" : "double",
+                   variant == 1 || variant == 4 ? "gather" : "atomics",
+                   variant == 2 ? "plain launches" : "graphs",
+                   variant >= 3 ? ", samples batched per tet block" : "");
             compare(&sys, g, prec ? &tf : &td, k1, k2, k3, &cp, A, B);
             ed_gpu_stats st;
             ed_gpu_get_stats(g, &st, 0);

@@ -4,8 +4,9 @@
  * tests/test_gpu.c checks the solvers' logic (slot rotation, per-sample
  * safeguards, eta, restarts, checkpoints, both scatter variants, float
  * mode) against the CPU solvers. Graph capture reports failure, which the
- * solver turns into plain launches. Not for timing. Kernels must not
- * depend on intra-block synchronisation (block_add has an emulated body). */
+ * solver turns into plain launches. Not for timing. A kernel with a
+ * block-wide barrier is written in phases (ED_PHASE in gpu_kernels.cuh)
+ * and launched with ed_emu_launch_phased; block_add has an emulated body. */
 #ifndef ED_GPU_EMULATE_H
 #define ED_GPU_EMULATE_H
 
@@ -21,6 +22,8 @@
 #define __forceinline__ inline
 #define __launch_bounds__(...)
 #define __restrict__ __restrict
+/* one block runs at a time, so a block's shared memory can be static */
+#define __shared__ static
 
 struct dim3 {
     unsigned x, y, z;
@@ -191,6 +194,9 @@ static inline cudaError_t cudaGraphExecDestroy(cudaGraphExec_t)
     return cudaSuccess;
 }
 
+/* the phase that an ed_emu_launch_phased launch is running */
+static int ed_emu_phase;
+
 /* kern<<<grid, tpb>>>(args...) */
 template <class... P, class... A>
 static inline void ed_emu_launch(void (*k)(P...), dim3 g, int tpb, A... a)
@@ -204,6 +210,25 @@ static inline void ed_emu_launch(void (*k)(P...), dim3 g, int tpb, A... a)
                 threadIdx = ed_emu_uint3{(unsigned)t, 0, 0};
                 k(a...);
             }
+}
+
+/* The same for a kernel with nph phases separated by block-wide barriers:
+ * every thread of a block runs phase 0, then every thread phase 1, ... */
+template <class... P, class... A>
+static inline void ed_emu_launch_phased(void (*k)(P...), dim3 g, int tpb, int nph, A... a)
+{
+    gridDim = g;
+    blockDim = dim3((unsigned)tpb);
+    for (unsigned y = 0; y < g.y; y++)
+        for (unsigned x = 0; x < g.x; x++)
+            for (int ph = 0; ph < nph; ph++)
+                for (int t = 0; t < tpb; t++) {
+                    ed_emu_phase = ph;
+                    blockIdx = ed_emu_uint3{x, y, 0};
+                    threadIdx = ed_emu_uint3{(unsigned)t, 0, 0};
+                    k(a...);
+                }
+    ed_emu_phase = 0;
 }
 
 #endif

@@ -51,7 +51,24 @@ constexpr int TPB = 256;   // threads per block of the vertex / marker kernels
 constexpr int TPB_T = 128; // threads per block of the tet kernels (~100-170 registers
                            // per thread: smaller blocks keep more warps resident)
 constexpr int TPB_S = 128; // threads per block of the per-sample kernels
-constexpr int NACC = 8;    // per-sample double accumulators (acc[j * NACC + A_*])
+constexpr int NACC = 8;
+
+// Kernels with a block-wide barrier (the tet kernels) are written in two
+// phases around block_sync(). On the GPU both phases run in one pass; the
+// host emulation runs threads one after another, so it runs each block's
+// threads once per phase (ed_emu_launch_phased), and whatever phase 1
+// needs from phase 0 lives in __shared__ arrays.
+#ifdef ED_GPU_EMULATE
+#define ED_PHASE(p) (ed_emu_phase == (p))
+#else
+#define ED_PHASE(p) true
+#endif
+__device__ __forceinline__ void block_sync()
+{
+#ifndef ED_GPU_EMULATE
+    __syncthreads();
+#endif
+} // per-sample double accumulators (acc[j * NACC + A_*])
 enum { A_DD = 0, A_NUM, A_DEN, A_RES2, A_MIS, A_RN2 };
 
 // Per-sample scalars of the inner iteration, in device memory.
@@ -114,12 +131,20 @@ template <class T> __device__ __forceinline__ T *at(VRef<T> r, const SampleCtl *
 
 // Shared mesh data (one copy for all samples).
 template <class T> struct DMesh {
-    const int4 *tet;  // 4 vertex indices per tet
-    const int4 *cpos; // gather variant: the corner slots of the tet's 4 results
-    const T *Bm;      // Dm^-1, structure of arrays: Bm[e * nt + t]
+    const int4 *tet; // 4 vertex indices per tet
+    // Block-reduced scatter (see reduce_slots): block b of the tet kernels
+    // owns the slots [bs_off[b], bs_off[b+1]), one per distinct vertex of
+    // its tets; slot q sums the block's corners sc_ent[sc_ptr[q] ..
+    // sc_ptr[q+1]) (corner 4 i + a: thread i's corner a) into vertex
+    // sc_v[q] (atomic variant) or into the vertex-ordered run position
+    // sc_dst[q] of the gather variant's store.
+    const int *bs_off, *sc_ptr, *sc_v, *sc_dst;
+    const unsigned short *sc_ent;
+    const T *Bm; // Dm^-1, structure of arrays: Bm[e * nt + t]
     const T *vol;
     const T *k; // the parameters of the current call
     int nt, nv;
+    int nrun;                 // gather variant: stored partial sums per sample
     T base[3], dir[3];        // material coefficients c = base + k dir (material.h)
     double based[3], dird[3]; // the same in double (float-mode energies)
 };
@@ -181,7 +206,7 @@ __device__ __forceinline__ double tet_energy_double(const double *c, const T *Bm
 }
 
 // Sums a and b over the block and adds them (one atomic each) to *ta, *tb.
-// Must be reached by every thread of the block.
+// Must be reached by every thread of the block; may be called repeatedly.
 __device__ __forceinline__ void block_add(double a, double b, double *ta, double *tb)
 {
 #ifdef ED_GPU_EMULATE
@@ -216,6 +241,7 @@ __device__ __forceinline__ void block_add(double a, double b, double *ta, double
                 atomicAdd(tb, b);
         }
     }
+    __syncthreads(); /* sa, sb are reused by the next call (batched tet kernels) */
 #endif
 }
 
@@ -314,13 +340,13 @@ __global__ void __launch_bounds__(TPB)
     block_add(e, ea, &c->En, &c->Eabs);
 }
 
-// Gather variant: g[v] += sum over the tets at v of their stored results,
-// which the tet kernels wrote into v's run of corner slots
-// [vptr[v], vptr[v+1]) (3 values per slot, contiguous).
+// Gather variant: g[v] += the partial sums that the tet blocks at v stored
+// into v's run of positions [vptr[v], vptr[v+1]) (3 values each,
+// contiguous; nrun positions per sample).
 template <class T>
 __global__ void __launch_bounds__(TPB)
     k_gather(SampleCtl *ctl, const int *__restrict__ vptr, const T *__restrict__ contrib,
-             VRef<T> gr, int nv, int nt)
+             VRef<T> gr, int nv, int nrun)
 {
     int j = blockIdx.y;
     SampleCtl *c = ctl + j;
@@ -329,7 +355,7 @@ __global__ void __launch_bounds__(TPB)
     int v = blockIdx.x * blockDim.x + threadIdx.x;
     if (v >= nv)
         return;
-    const T *cj = contrib + (size_t)j * 12 * nt;
+    const T *cj = contrib + (size_t)j * 3 * nrun;
     T s0 = 0, s1 = 0, s2 = 0;
     const int q1 = vptr[v + 1];
 #pragma unroll 4
@@ -369,136 +395,207 @@ template <class T> __device__ __forceinline__ void gather12(const T *x, const in
             xs[3 * a + i] = x[3 * (size_t)vv[a] + i];
 }
 
-// Gather variant: a tet's 4 corner results into their slots.
-template <class T> __device__ __forceinline__ void store_corners(T *cj, int4 pos, const T *o)
+// Block-reduced scatter. Each thread of a tet block has put its tet's 12
+// results into co[12 i ..] (shared); after the barrier the block sums them
+// per distinct vertex (a block of 128 Morton-ordered tets has ~75 distinct
+// vertices for its 512 corners), in a fixed order, and either adds each
+// sum to g with one atomic per component (atomic variant: ~7x fewer
+// global atomics than one per corner) or stores it for k_gather (gather
+// variant: ~7x less stored, and few enough to stay in L2).
+template <class T, bool GATHER>
+__device__ __forceinline__ void reduce_slots(const DMesh<T> &m, const T *co, T *cj, T *g)
 {
-    const int p[4] = {pos.x, pos.y, pos.z, pos.w};
-    for (int a = 0; a < 4; a++)
-        for (int i = 0; i < 3; i++)
-            cj[3 * (size_t)p[a] + i] = o[3 * a + i];
+    const int q1 = m.bs_off[blockIdx.x + 1];
+    for (int q = m.bs_off[blockIdx.x] + threadIdx.x; q < q1; q += blockDim.x) {
+        T s0 = 0, s1 = 0, s2 = 0;
+        for (int e = m.sc_ptr[q]; e < m.sc_ptr[q + 1]; e++) {
+            const T *o = co + 3 * (int)m.sc_ent[e];
+            s0 += o[0];
+            s1 += o[1];
+            s2 += o[2];
+        }
+        if (GATHER) {
+            T *d = cj + 3 * (size_t)m.sc_dst[q];
+            d[0] = s0;
+            d[1] = s1;
+            d[2] = s2;
+        } else {
+            T *d = g + 3 * (size_t)m.sc_v[q];
+            atomicAdd(d, s0);
+            atomicAdd(d + 1, s1);
+            atomicAdd(d + 2, s2);
+        }
+    }
+}
+
+// Samples per block of the batched tet kernels (SJ > 1): the block loads its
+// tets' mesh data (indices, Bm, vol, k: 60 bytes per tet in float) once for
+// SJ samples instead of once per sample; the shared buffer co holds SJ x 12
+// results per thread (24 KB in float, 24 KB in double with SJ = 2).
+template <class T> constexpr int tet_batch()
+{
+    return sizeof(T) == sizeof(float) ? 4 : 2;
 }
 
 // Energy and gradient at x (ed_system_energy without the linear term, which
-// k_vec wrote): tets in blocks [0, nbt), then the sample's springs
+// k_vec wrote) for the samples [SJ blockIdx.y, SJ blockIdx.y + SJ) that are
+// not done: tets in blocks [0, nbt), then the samples' springs
 //   E += stiff/2 |x_v - anchor|^2,  g_v += stiff (x_v - anchor).
 // An inverted tet sets the sample's `bad` (energy +inf, as on the CPU).
-template <class T, bool GATHER>
-__global__ void __launch_bounds__(TPB_T) k_tet_grad(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp,
-                                                    VRef<T> xr, VRef<T> gr, T *contrib, int nbt)
+template <class T, bool GATHER, int SJ>
+__global__ void __launch_bounds__(TPB_T)
+    k_tet_grad(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xr, VRef<T> gr, T *contrib,
+               int nbt, int J)
 {
-    int j = blockIdx.y;
-    SampleCtl *c = ctl + j;
-    if (c->done)
-        return;
-    size_t n = 3 * (size_t)m.nv;
-    const T *x = at(xr, c, j, n);
-    T *g = at(gr, c, j, n);
-    double e = 0;
-    int bad = 0;
+    const size_t n = 3 * (size_t)m.nv;
+    const int j0 = blockIdx.y * SJ;
     if ((int)blockIdx.x < nbt) {
-        int t = blockIdx.x * blockDim.x + threadIdx.x;
-        if (t < m.nt) {
-            int vv[4];
-            T Bm[9], cc[3], vol, xs[12], gl[12];
+        __shared__ T co[SJ * 12 * TPB_T];
+        const int t = blockIdx.x * blockDim.x + threadIdx.x;
+        const bool live = t < m.nt;
+        int vv[4] = {0, 0, 0, 0};
+        T Bm[9], cc[3], vol = 0;
+        double cd[3] = {0, 0, 0};
+        if (ED_PHASE(0) && live) {
             load_tet(m, t, vv, Bm, cc, &vol);
-            gather12(x, vv, xs);
-            T et = kern_energy_grad(cc, Bm, vol, xs, gl);
-            double ed;
-            if constexpr (sizeof(T) == sizeof(double)) {
-                ed = (double)et;
-            } else {
-                double cd[3];
-                double kd = (double)m.k[t];
-                for (int i = 0; i < 3; i++)
-                    cd[i] = m.based[i] + kd * m.dird[i];
-                ed = tet_energy_double(cd, Bm, vol, xs);
-            }
-            if (!isfinite(ed))
-                bad = 1;
-            else
-                e += ed;
-            if (GATHER) {
-                if (bad)
+            double kd = (double)m.k[t];
+            for (int i = 0; i < 3; i++)
+                cd[i] = m.based[i] + kd * m.dird[i];
+        }
+        for (int jj = 0; ED_PHASE(0) && jj < SJ && j0 + jj < J; jj++) {
+            const int j = j0 + jj;
+            SampleCtl *c = ctl + j;
+            if (c->done)
+                continue;
+            T gl[12] = {0};
+            double e = 0;
+            int bad = 0;
+            if (live) {
+                T xs[12];
+                gather12(at(xr, c, j, n), vv, xs);
+                T et = kern_energy_grad(cc, Bm, vol, xs, gl);
+                double ed;
+                if constexpr (sizeof(T) == sizeof(double))
+                    ed = (double)et;
+                else
+                    ed = tet_energy_double(cd, Bm, vol, xs);
+                if (!isfinite(ed)) {
+                    bad = 1; /* the sample's step is rejected: its gradient is not used */
                     for (int q = 0; q < 12; q++)
                         gl[q] = 0;
-                store_corners(contrib + (size_t)j * 12 * m.nt, m.cpos[t], gl);
-            } else if (!bad) {
-                for (int a = 0; a < 4; a++)
-                    for (int i = 0; i < 3; i++)
-                        atomicAdd(&g[3 * (size_t)vv[a] + i], gl[3 * a + i]);
+                } else {
+                    e = ed;
+                }
             }
+            T *cq = co + (jj * TPB_T + threadIdx.x) * 12;
+            for (int q = 0; q < 12; q++)
+                cq[q] = gl[q];
+            if (bad)
+                c->bad = 1;
+            block_add(e, 0.0, &c->En, nullptr);
+        }
+        block_sync();
+        for (int jj = 0; ED_PHASE(1) && jj < SJ && j0 + jj < J; jj++) {
+            const int j = j0 + jj;
+            SampleCtl *c = ctl + j;
+            if (!c->done)
+                reduce_slots<T, GATHER>(m, co + jj * TPB_T * 12, contrib + (size_t)j * 3 * m.nrun,
+                                        at(gr, c, j, n));
         }
     } else {
-        int s = sp.off[j] + (blockIdx.x - nbt) * blockDim.x + threadIdx.x;
-        if (s < sp.off[j + 1]) {
-            int v = sp.v[s];
-            T ks = sp.stiff[s];
-            for (int i = 0; i < 3; i++) {
-                T d = x[3 * (size_t)v + i] - sp.anchor[3 * (size_t)s + i];
-                e += 0.5 * (double)ks * (double)d * (double)d;
-                atomicAdd(&g[3 * (size_t)v + i], ks * d);
+        for (int jj = 0; ED_PHASE(0) && jj < SJ && j0 + jj < J; jj++) {
+            const int j = j0 + jj;
+            SampleCtl *c = ctl + j;
+            if (c->done)
+                continue;
+            const T *x = at(xr, c, j, n);
+            T *g = at(gr, c, j, n);
+            double e = 0;
+            int s = sp.off[j] + (blockIdx.x - nbt) * blockDim.x + threadIdx.x;
+            if (s < sp.off[j + 1]) {
+                int v = sp.v[s];
+                T ks = sp.stiff[s];
+                for (int i = 0; i < 3; i++) {
+                    T d = x[3 * (size_t)v + i] - sp.anchor[3 * (size_t)s + i];
+                    e += 0.5 * (double)ks * (double)d * (double)d;
+                    atomicAdd(&g[3 * (size_t)v + i], ks * d);
+                }
             }
+            block_add(e, 0.0, &c->En, nullptr);
         }
     }
-    if (bad)
-        c->bad = 1;
-    block_add(e, 0.0, &c->En, nullptr);
 }
 
 // Hessian-vector product at the fixed state xf along v (ed_system_hvp):
 // g += H v, and 1/2 v.H v (per tet, summed in double) added to En, its
-// absolute value to Eabs. Springs: g_v += stiff v_v.
-template <class T, bool GATHER>
+// absolute value to Eabs. Springs: g_v += stiff v_v. Samples as k_tet_grad.
+template <class T, bool GATHER, int SJ>
 __global__ void __launch_bounds__(TPB_T)
     k_tet_hvp(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xf, VRef<T> vr, VRef<T> gr,
-              T *contrib, int nbt)
+              T *contrib, int nbt, int J)
 {
-    int j = blockIdx.y;
-    SampleCtl *c = ctl + j;
-    if (c->done)
-        return;
-    size_t n = 3 * (size_t)m.nv;
-    const T *x = at(xf, c, j, n);
-    const T *vv_ = at(vr, c, j, n);
-    T *g = at(gr, c, j, n);
-    double q = 0, qa = 0;
+    const size_t n = 3 * (size_t)m.nv;
+    const int j0 = blockIdx.y * SJ;
     if ((int)blockIdx.x < nbt) {
-        int t = blockIdx.x * blockDim.x + threadIdx.x;
-        if (t < m.nt) {
-            int vv[4];
-            T Bm[9], cc[3], vol, xs[12], ls[12], o[12];
+        __shared__ T co[SJ * 12 * TPB_T];
+        const int t = blockIdx.x * blockDim.x + threadIdx.x;
+        const bool live = t < m.nt;
+        int vv[4] = {0, 0, 0, 0};
+        T Bm[9], cc[3], vol = 0;
+        if (ED_PHASE(0) && live)
             load_tet(m, t, vv, Bm, cc, &vol);
-            gather12(x, vv, xs);
-            gather12(vv_, vv, ls);
-            kern_hvp(cc, Bm, vol, xs, ls, o);
-            double qt = 0;
-            for (int i = 0; i < 12; i++)
-                qt += (double)ls[i] * (double)o[i];
-            q += qt;
-            qa += fabs(qt);
-            if (GATHER) {
-                store_corners(contrib + (size_t)j * 12 * m.nt, m.cpos[t], o);
-            } else {
-                for (int a = 0; a < 4; a++)
-                    for (int i = 0; i < 3; i++)
-                        atomicAdd(&g[3 * (size_t)vv[a] + i], o[3 * a + i]);
+        for (int jj = 0; ED_PHASE(0) && jj < SJ && j0 + jj < J; jj++) {
+            const int j = j0 + jj;
+            SampleCtl *c = ctl + j;
+            if (c->done)
+                continue;
+            T o[12] = {0};
+            double q = 0;
+            if (live) {
+                T xs[12], ls[12];
+                gather12(at(xf, c, j, n), vv, xs);
+                gather12(at(vr, c, j, n), vv, ls);
+                kern_hvp(cc, Bm, vol, xs, ls, o);
+                for (int i = 0; i < 12; i++)
+                    q += (double)ls[i] * (double)o[i];
             }
+            T *cq = co + (jj * TPB_T + threadIdx.x) * 12;
+            for (int i = 0; i < 12; i++)
+                cq[i] = o[i];
+            block_add(0.5 * q, 0.5 * fabs(q), &c->En, &c->Eabs);
+        }
+        block_sync();
+        for (int jj = 0; ED_PHASE(1) && jj < SJ && j0 + jj < J; jj++) {
+            const int j = j0 + jj;
+            SampleCtl *c = ctl + j;
+            if (!c->done)
+                reduce_slots<T, GATHER>(m, co + jj * TPB_T * 12, contrib + (size_t)j * 3 * m.nrun,
+                                        at(gr, c, j, n));
         }
     } else {
-        int s = sp.off[j] + (blockIdx.x - nbt) * blockDim.x + threadIdx.x;
-        if (s < sp.off[j + 1]) {
-            int v = sp.v[s];
-            T ks = sp.stiff[s];
-            for (int i = 0; i < 3; i++) {
-                T l = vv_[3 * (size_t)v + i], o = ks * l;
-                double qt = (double)l * (double)o;
-                q += qt;
-                qa += fabs(qt);
-                atomicAdd(&g[3 * (size_t)v + i], o);
+        for (int jj = 0; ED_PHASE(0) && jj < SJ && j0 + jj < J; jj++) {
+            const int j = j0 + jj;
+            SampleCtl *c = ctl + j;
+            if (c->done)
+                continue;
+            const T *vv_ = at(vr, c, j, n);
+            T *g = at(gr, c, j, n);
+            double q = 0, qa = 0;
+            int s = sp.off[j] + (blockIdx.x - nbt) * blockDim.x + threadIdx.x;
+            if (s < sp.off[j + 1]) {
+                int v = sp.v[s];
+                T ks = sp.stiff[s];
+                for (int i = 0; i < 3; i++) {
+                    T l = vv_[3 * (size_t)v + i], ol = ks * l;
+                    double qt = (double)l * (double)ol;
+                    q += qt;
+                    qa += fabs(qt);
+                    atomicAdd(&g[3 * (size_t)v + i], ol);
+                }
             }
+            block_add(0.5 * q, 0.5 * qa, &c->En, &c->Eabs);
         }
     }
-    block_add(0.5 * q, 0.5 * qa, &c->En, &c->Eabs);
 }
 
 // Block-Jacobi diagonal (ed_jacobi_blocks): per tet the 4 diagonal 3x3

@@ -76,7 +76,7 @@ struct Base {
     int J = 0, nv = 0, nt = 0;
     size_t n = 0; // 3 nv
     int nspr = 0, max_spr = 0, nmk = 0, max_mk = 0;
-    int gather = 0, graphs = 1;
+    int gather = 0, graphs = 1, batch = 0;
     cudaStream_t st = nullptr;
     cudaEvent_t e0 = nullptr, e1 = nullptr;
     void *allocs[MAX_ALLOCS];
@@ -99,9 +99,12 @@ template <class T> struct Ctx : Base {
     int4 *tet = nullptr;
     T *Bm = nullptr, *vol = nullptr, *k = nullptr;
     double base[3], dir[3];
-    int *vptr = nullptr;  // gather variant: vertex v's corners are [vptr[v], vptr[v+1])
-    int4 *cpos = nullptr; // gather variant: each tet corner's slot in that list
-    T *contrib = nullptr; // gather variant: 3 values per corner slot, 12 nt per sample
+    // block-reduced scatter (DMesh, reduce_slots in gpu_kernels.cuh)
+    int *bs_off = nullptr, *sc_ptr = nullptr, *sc_v = nullptr, *sc_dst = nullptr;
+    unsigned short *sc_ent = nullptr;
+    int nrun = 0;         // slots in all, = the gather variant's stored sums per sample
+    int *vptr = nullptr;  // gather variant: vertex v's sums are [vptr[v], vptr[v+1])
+    T *contrib = nullptr; // gather variant: 3 nrun per sample
     int *spr_off = nullptr, *spr_v = nullptr;
     T *spr_a = nullptr, *spr_k = nullptr;
     int *mk_off = nullptr, *mk_v = nullptr;
@@ -156,7 +159,12 @@ template <class T> struct Ctx : Base {
     {
         DMesh<T> m;
         m.tet = tet;
-        m.cpos = cpos;
+        m.bs_off = bs_off;
+        m.sc_ptr = sc_ptr;
+        m.sc_v = sc_v;
+        m.sc_dst = sc_dst;
+        m.sc_ent = sc_ent;
+        m.nrun = nrun;
         m.Bm = Bm;
         m.vol = vol;
         m.k = k;
@@ -224,6 +232,24 @@ static int launch(Base &c, void (*kern)(P...), dim3 grid, int tpb, double bytes,
     return 0;
 }
 
+// The same for a kernel written in two phases around a block-wide barrier
+// (ED_PHASE in gpu_kernels.cuh).
+template <class... P, class... A>
+static int launch_phased(Base &c, void (*kern)(P...), dim3 grid, int tpb, double bytes, ed_err *err,
+                         A... args)
+{
+#ifdef ED_GPU_EMULATE
+    if (grid.x == 0 || grid.y == 0)
+        return 0;
+    ed_emu_launch_phased(kern, grid, tpb, 2, args...);
+    c.launches++;
+    c.cur_bytes += bytes;
+    return 0;
+#else
+    return launch(c, kern, grid, tpb, bytes, err, args...);
+#endif
+}
+
 // ---- traffic estimates (bytes loaded + stored; atomics count twice) ---------
 template <class T> struct Traffic {
     static constexpr double S = sizeof(T);
@@ -233,24 +259,43 @@ template <class T> struct Traffic {
     {
         return (step ? 21 : 3) * S + (lin ? 3 * S : 0) + 3 * S;
     }
-    // per (sample, tet) of the tet kernels: indices, Bm, vol, k, gathered
-    // vectors, then the 12 results (atomic: load + store; gather: the
-    // corner slots, then store)
-    static double tet(int nvec, bool gather)
+    // per (sample, tet) of the tet kernels: indices, Bm, vol, k (once per
+    // sj samples in the batched kernels), gathered vectors; then per
+    // (sample, corner) its entry of the block's slot lists (2 bytes), and
+    // per (sample, slot) the list bounds and target (12 bytes) and the 3
+    // sums (atomic: load + store; gather: store)
+    static double tet(int nvec, bool gather, double slots_per_tet, int sj)
     {
-        return 16 + 11 * S + 12 * S * nvec + (gather ? 16 + 12 * S : 24 * S);
+        return (16 + 11 * S) / sj + 12 * S * nvec + 4 * 2 +
+               slots_per_tet * (12 + (gather ? 3 : 6) * S);
     }
     static double spring(int nvec)
     {
         return 4 + 4 * S + 3 * S * nvec + 6 * S;
     }
-    // per sample of k_gather: the slot range and g (load + store) per
-    // vertex, the 3 stored values per corner slot
-    static double gatherk(int nv, int nt)
+    // per sample of k_gather: the run bounds and g (load + store) per
+    // vertex, the 3 stored sums per run position
+    static double gatherk(int nv, int nrun)
     {
-        return nv * (8 + 6 * S) + 4.0 * nt * 3 * S;
+        return nv * (8 + 6 * S) + (double)nrun * 3 * S;
     }
 };
+
+// One pass of a tet kernel over all samples: energy + gradient at x into g
+// (hvp = 0), or g += H(xfix) x (hvp = 1); then, in the gather variant, the
+// per-vertex sums.
+template <class T, bool GATHER, int SJ>
+static int tet_kernel(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, double bytes,
+                      ed_err *err)
+{
+    const unsigned nbt = nblk(c.nt, TPB_T), nbs = nblk(c.max_spr, TPB_T);
+    const dim3 gt(nbt + nbs, nblk(c.J, SJ));
+    if (hvp)
+        return launch_phased(c, k_tet_hvp<T, GATHER, SJ>, gt, TPB_T, bytes, err, c.ctl, c.mesh(),
+                             c.springs(), xfix, x, g, c.contrib, (int)nbt, c.J);
+    return launch_phased(c, k_tet_grad<T, GATHER, SJ>, gt, TPB_T, bytes, err, c.ctl, c.mesh(),
+                         c.springs(), x, g, c.contrib, (int)nbt, c.J);
+}
 
 // One pass of a tet kernel over all samples: energy + gradient at x into g
 // (hvp = 0), or g += H(xfix) x (hvp = 1); then, in the gather variant, the
@@ -259,31 +304,24 @@ template <class T>
 static int tet_pass(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, ed_err *err)
 {
     typedef Traffic<T> Tr;
+    constexpr int SB = tet_batch<T>();
     const int J = c.J, nv = c.nv, nt = c.nt;
-    const unsigned nbt = nblk(nt, TPB_T), nbs = nblk(c.max_spr, TPB_T);
-    const dim3 gt(nbt + nbs, J);
-    double bytes = (double)J * nt * Tr::tet(hvp ? 2 : 1, c.gather) + (double)c.nspr * Tr::spring(1);
-    DMesh<T> m = c.mesh();
-    DSprings<T> sp = c.springs();
+    double bytes =
+        (double)J * nt * Tr::tet(hvp ? 2 : 1, c.gather, (double)c.nrun / nt, c.batch ? SB : 1) +
+        (double)c.nspr * Tr::spring(1);
     int rc;
-    if (!hvp && c.gather)
-        rc = launch(c, k_tet_grad<T, true>, gt, TPB_T, bytes, err, c.ctl, m, sp, x, g, c.contrib,
-                    (int)nbt);
-    else if (!hvp)
-        rc = launch(c, k_tet_grad<T, false>, gt, TPB_T, bytes, err, c.ctl, m, sp, x, g, c.contrib,
-                    (int)nbt);
-    else if (c.gather)
-        rc = launch(c, k_tet_hvp<T, true>, gt, TPB_T, bytes, err, c.ctl, m, sp, xfix, x, g,
-                    c.contrib, (int)nbt);
+    if (c.gather)
+        rc = c.batch ? tet_kernel<T, true, SB>(c, hvp, xfix, x, g, bytes, err)
+                     : tet_kernel<T, true, 1>(c, hvp, xfix, x, g, bytes, err);
     else
-        rc = launch(c, k_tet_hvp<T, false>, gt, TPB_T, bytes, err, c.ctl, m, sp, xfix, x, g,
-                    c.contrib, (int)nbt);
+        rc = c.batch ? tet_kernel<T, false, SB>(c, hvp, xfix, x, g, bytes, err)
+                     : tet_kernel<T, false, 1>(c, hvp, xfix, x, g, bytes, err);
     if (rc)
         return -1;
     if (!c.gather)
         return 0;
-    return launch(c, k_gather<T>, dim3(nblk(nv, TPB), J), TPB, (double)J * Tr::gatherk(nv, nt), err,
-                  c.ctl, (const int *)c.vptr, (const T *)c.contrib, g, nv, nt);
+    return launch(c, k_gather<T>, dim3(nblk(nv, TPB), J), TPB, (double)J * Tr::gatherk(nv, c.nrun),
+                  err, c.ctl, (const int *)c.vptr, (const T *)c.contrib, g, nv, c.nrun);
 }
 
 // One inner iteration for all samples (mode 0 forward, 1 adjoint).
@@ -487,6 +525,59 @@ static void renumber(Base &c, const ed_mesh *m, int order_mesh)
     }
 }
 
+// The block-reduced scatter's tables (DMesh in gpu_kernels.cuh): per
+// block of TPB_T tets, one slot per distinct vertex, listing the block's
+// corners at that vertex; the slots of one vertex, in block order, are its
+// run of the gather variant's stored sums.
+template <class T> static int block_slots(Ctx<T> &c, const std::vector<int4> &tv, ed_err *err)
+{
+    const int nt = c.nt, nv = c.nv, nb = (int)nblk(nt, TPB_T);
+    std::vector<int> bs_off(nb + 1, 0), sc_ptr(1, 0), sc_v, sc_dst;
+    std::vector<unsigned short> sc_ent;
+    std::vector<std::pair<int, int>> vc; // (vertex, corner) of one block
+    for (int b = 0; b < nb; b++) {
+        vc.clear();
+        for (int t = b * TPB_T; t < nt && t < (b + 1) * TPB_T; t++) {
+            const int q[4] = {tv[t].x, tv[t].y, tv[t].z, tv[t].w};
+            for (int a = 0; a < 4; a++)
+                vc.push_back({q[a], 4 * (t - b * TPB_T) + a});
+        }
+        std::sort(vc.begin(), vc.end());
+        for (size_t i = 0; i < vc.size(); i++) {
+            if (i == 0 || vc[i].first != vc[i - 1].first) {
+                if (i)
+                    sc_ptr.push_back((int)sc_ent.size());
+                sc_v.push_back(vc[i].first);
+            }
+            sc_ent.push_back((unsigned short)vc[i].second);
+        }
+        if (!vc.empty())
+            sc_ptr.push_back((int)sc_ent.size());
+        bs_off[b + 1] = (int)sc_v.size();
+    }
+    const int ns = (int)sc_v.size();
+    std::vector<int> vptr(nv + 1, 0);
+    for (int q = 0; q < ns; q++)
+        vptr[sc_v[q] + 1]++;
+    for (int v = 0; v < nv; v++)
+        vptr[v + 1] += vptr[v];
+    std::vector<int> fill(vptr.begin(), vptr.end() - 1);
+    sc_dst.resize(ns);
+    for (int q = 0; q < ns; q++) /* blocks in order: a vertex's run is in block order */
+        sc_dst[q] = fill[sc_v[q]]++;
+    c.nrun = ns;
+    if (dalloc(c, &c.bs_off, nb + 1, err) || dalloc(c, &c.sc_ptr, ns + 1, err) ||
+        dalloc(c, &c.sc_v, ns, err) || dalloc(c, &c.sc_dst, ns, err) ||
+        dalloc(c, &c.sc_ent, sc_ent.size(), err) || dalloc(c, &c.vptr, nv + 1, err) ||
+        upload(c.bs_off, bs_off.data(), nb + 1, err) ||
+        upload(c.sc_ptr, sc_ptr.data(), ns + 1, err) || upload(c.sc_v, sc_v.data(), ns, err) ||
+        upload(c.sc_dst, sc_dst.data(), ns, err) ||
+        upload(c.sc_ent, sc_ent.data(), sc_ent.size(), err) ||
+        upload(c.vptr, vptr.data(), nv + 1, err))
+        return -1;
+    return 0;
+}
+
 template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_mesh, ed_err *err)
 {
     const ed_mesh *m = sys->mesh;
@@ -522,27 +613,7 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
             upload(c.tet, tv.data(), nt, err) || upload(c.Bm, bm.data(), 9 * (size_t)nt, err) ||
             upload(c.vol, vol.data(), nt, err))
             return -1;
-        // gather variant: the corners at each vertex get consecutive slots
-        // (in tet order), so that k_gather reads each vertex's results as
-        // one contiguous run
-        std::vector<int> ptr(nv + 1, 0);
-        for (int t = 0; t < nt; t++) {
-            const int4 q = tv[t];
-            ptr[q.x + 1]++, ptr[q.y + 1]++, ptr[q.z + 1]++, ptr[q.w + 1]++;
-        }
-        for (int v = 0; v < nv; v++)
-            ptr[v + 1] += ptr[v];
-        std::vector<int> fill(ptr.begin(), ptr.end() - 1);
-        std::vector<int4> cp(nt);
-        for (int t = 0; t < nt; t++) {
-            const int4 q = tv[t];
-            cp[t].x = fill[q.x]++;
-            cp[t].y = fill[q.y]++;
-            cp[t].z = fill[q.z]++;
-            cp[t].w = fill[q.w]++;
-        }
-        if (dalloc(c, &c.vptr, nv + 1, err) || dalloc(c, &c.cpos, nt, err) ||
-            upload(c.vptr, ptr.data(), nv + 1, err) || upload(c.cpos, cp.data(), nt, err))
+        if (block_slots(c, tv, err))
             return -1;
     }
     // springs, markers, f_ext
@@ -630,14 +701,15 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
     return 0;
 }
 
-template <class T> static int set_variant(Ctx<T> &c, int gather, int graphs, ed_err *err)
+template <class T> static int set_variant(Ctx<T> &c, int gather, int graphs, int batch, ed_err *err)
 {
-    if (gather && !c.contrib && dalloc(c, &c.contrib, 12 * (size_t)c.nt * c.J, err))
+    if (gather && !c.contrib && dalloc(c, &c.contrib, 3 * (size_t)c.nrun * c.J, err))
         return -1;
-    if (gather != c.gather)
+    if ((gather != 0) != c.gather || (batch != 0) != c.batch)
         drop_graphs(c); // the captured kernels differ
     c.gather = gather != 0;
     c.graphs = graphs != 0;
+    c.batch = batch != 0;
     return 0;
 }
 
@@ -916,17 +988,20 @@ extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, e
 {
     *gp = nullptr;
     const char *ord = getenv("EDBENCH_GPU_ORDER"), *sc = getenv("EDBENCH_GPU_SCATTER"),
-               *gr = getenv("EDBENCH_GPU_GRAPHS");
+               *gr = getenv("EDBENCH_GPU_GRAPHS"), *ba = getenv("EDBENCH_GPU_BATCH");
     if (ord && strcmp(ord, "mesh") && strcmp(ord, "morton"))
         return ed_errf(err, "EDBENCH_GPU_ORDER: unknown value '%s' (mesh or morton)", ord);
     if (sc && strcmp(sc, "atomic") && strcmp(sc, "gather"))
         return ed_errf(err, "EDBENCH_GPU_SCATTER: unknown value '%s' (atomic or gather)", sc);
     if (gr && strcmp(gr, "0") && strcmp(gr, "1"))
         return ed_errf(err, "EDBENCH_GPU_GRAPHS: unknown value '%s' (0 or 1)", gr);
+    if (ba && strcmp(ba, "0") && strcmp(ba, "1"))
+        return ed_errf(err, "EDBENCH_GPU_BATCH: unknown value '%s' (0 or 1)", ba);
     ed_gpu *g = nullptr;
     if (ed_gpu_create_ordered(&g, sys, use_float, ord && !strcmp(ord, "mesh"), err))
         return -1;
-    if (ed_gpu_configure(g, sc && !strcmp(sc, "gather"), gr ? atoi(gr) : 1, err)) {
+    if (ed_gpu_configure(g, sc && !strcmp(sc, "gather"), gr ? atoi(gr) : 1, ba ? atoi(ba) : 0,
+                         err)) {
         ed_gpu_destroy(g);
         return -1;
     }
@@ -944,11 +1019,11 @@ extern "C" void ed_gpu_destroy(ed_gpu *g)
     free(g);
 }
 
-extern "C" int ed_gpu_configure(ed_gpu *g, int gather, int graphs, ed_err *err)
+extern "C" int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, ed_err *err)
 {
     if (g->b->use_float)
-        return set_variant(*static_cast<Ctx<float> *>(g->b), gather, graphs, err);
-    return set_variant(*static_cast<Ctx<double> *>(g->b), gather, graphs, err);
+        return set_variant(*static_cast<Ctx<float> *>(g->b), gather, graphs, batch, err);
+    return set_variant(*static_cast<Ctx<double> *>(g->b), gather, graphs, batch, err);
 }
 
 extern "C" int ed_gpu_upload_states(ed_gpu *g, double *const *x, double *const *xprev,

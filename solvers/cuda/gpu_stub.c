@@ -125,7 +125,7 @@ void ed_gpu_get_resets(const ed_gpu *g, int *forward_resets, int *adjoint_resets
     (void)adjoint_resets;
 }
 
-int ed_gpu_configure(ed_gpu *g, int gather, int graphs, ed_err *err)
+int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, ed_err *err)
 {
     (void)g;
     (void)gather;
