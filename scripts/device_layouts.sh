@@ -2,15 +2,16 @@
 # One call on the GPU machine (through the bundle, scripts/device_bundle.sh),
 # for the GPU issue's table:
 #   1. test_gpu (the CUDA solvers against the CPU on the small cube);
-#   2. edbench bench-gpu per memory layout on each problem of
+#   2. unless LAYOUT_AGREE=0: the small-teddy CPU/GPU agreement
+#      (tests/emu_fit_gpu.sh, type2-inexact);
+#   3. edbench bench-gpu per memory layout on each problem of
 #      $LAYOUT_PROBLEMS (default "teddy cube"; datasets carried as
 #      .carry/NAME-data.tar.xz, the teddy generated here otherwise, full
-#      size with 20 samples), options $LAYOUT_ARGS (default "--outer 3");
-#   3. unless LAYOUT_FITS=0: on the teddy, type2-inexact fits at A = B = 256
+#      size with 20 samples), options $LAYOUT_ARGS (default "--outer 3"),
+#      for the skull $LAYOUT_SKULL_ARGS (2 outer iterations, 4 layouts);
+#   4. unless LAYOUT_FITS=0: on the teddy, type2-inexact fits at A = B = 256
 #      in each precision for $LAYOUT_FIT_TIME seconds (default 30), in the
-#      fastest layout of the table, for s/iter and time to a k error;
-#   4. unless LAYOUT_AGREE=0: the small-teddy CPU/GPU agreement
-#      (tests/emu_fit_gpu.sh, type2-inexact).
+#      fastest layout of the table, for s/iter and time to a k error.
 #   bash scripts/device_layouts.sh OUTDIR
 set -u
 cd "$(dirname "$0")/.."
@@ -23,6 +24,12 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 lscpu | grep -E 'Model name|^CPU\(s\)'
 EDBENCH_GPU_BENCH_RES=0 timeout 120 bash scripts/device_run.sh test_gpu >"$OUT/test_gpu.log" 2>&1
 echo "test_gpu: exit $?, $(tail -n 1 "$OUT/test_gpu.log"), at $((SECONDS - T0)) s"
+if [ "${LAYOUT_AGREE:-1}" = 1 ]; then
+    OMP_NUM_THREADS=8 EMU_FIT_DATA="teddy --tets 8000 --samples 4" EMU_FIT_METHODS=type2-inexact \
+        timeout 200 bash tests/emu_fit_gpu.sh "$E" "$E" "$OUT/accept" >"$OUT/accept.log" 2>&1
+    echo "agreement: exit $?, at $((SECONDS - T0)) s"
+    tail -n 6 "$OUT/accept.log"
+fi
 best() { # best CSV PRECISION -> the environment of its fastest layout
     python3 - "$@" <<'PY'
 import csv, sys
@@ -42,8 +49,10 @@ for p in ${LAYOUT_PROBLEMS:-teddy cube}; do
         fi
     fi
     echo "$p dataset ready at $((SECONDS - T0)) s"
+    args=${LAYOUT_ARGS:---outer 3}
+    [ "$p" = skull ] && args=${LAYOUT_SKULL_ARGS:---outer 2 --layouts morton-atomic,morton-gather,morton-atomic-batch,morton-gather-batch}
     # shellcheck disable=SC2086
-    $E bench-gpu $W/$p-data -o "$OUT/$p-layouts.csv" ${LAYOUT_ARGS:---outer 3} 2>&1 | tee "$OUT/$p-layouts.log"
+    $E bench-gpu $W/$p-data -o "$OUT/$p-layouts.csv" $args 2>&1 | tee "$OUT/$p-layouts.log"
     echo "$p layouts done at $((SECONDS - T0)) s"
 done
 if [ "${LAYOUT_FITS:-1}" = 1 ] && [ -f "$OUT/teddy-layouts.csv" ]; then
@@ -57,11 +66,5 @@ if [ "${LAYOUT_FITS:-1}" = 1 ] && [ -f "$OUT/teddy-layouts.csv" ]; then
         echo "teddy $prec fit: exit $?, at $((SECONDS - T0)) s"
         cut -d, -f1-4,8,9,12-15 "$OUT/teddy-fit-$prec/iterations.csv" | sed -n '1,4p;$p'
     done
-fi
-if [ "${LAYOUT_AGREE:-1}" = 1 ]; then
-    OMP_NUM_THREADS=8 EMU_FIT_DATA="teddy --tets 8000 --samples 4" EMU_FIT_METHODS=type2-inexact \
-        timeout 200 bash tests/emu_fit_gpu.sh "$E" "$E" "$OUT/accept" >"$OUT/accept.log" 2>&1
-    echo "agreement: exit $?, at $((SECONDS - T0)) s"
-    tail -n 6 "$OUT/accept.log"
 fi
 echo "done at $((SECONDS - T0)) s"
