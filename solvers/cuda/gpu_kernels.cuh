@@ -428,6 +428,21 @@ __device__ __forceinline__ void reduce_slots(const DMesh<T> &m, const T *co, T *
     }
 }
 
+// Phase 1 of the tet kernels: the block-reduced scatter of each of its
+// samples that is not done (results in co, SJ x 12 per thread).
+template <class T, bool GATHER, int SJ>
+__device__ __forceinline__ void reduce_samples(SampleCtl *ctl, const DMesh<T> &m, const T *co,
+                                               T *contrib, VRef<T> gr, int j0, int J)
+{
+    for (int jj = 0; jj < SJ && j0 + jj < J; jj++) {
+        const int j = j0 + jj;
+        SampleCtl *c = ctl + j;
+        if (!c->done)
+            reduce_slots<T, GATHER>(m, co + jj * TPB_T * 12, contrib + (size_t)j * 3 * m.nrun,
+                                    at(gr, c, j, 3 * (size_t)m.nv));
+    }
+}
+
 // Samples per block of the batched tet kernels (SJ > 1): the block loads its
 // tets' mesh data (indices, Bm, vol, k: 60 bytes per tet in float) once for
 // SJ samples instead of once per sample; the shared buffer co holds SJ x 12
@@ -495,13 +510,8 @@ __global__ void __launch_bounds__(TPB_T)
             block_add(e, 0.0, &c->En, nullptr);
         }
         block_sync();
-        for (int jj = 0; ED_PHASE(1) && jj < SJ && j0 + jj < J; jj++) {
-            const int j = j0 + jj;
-            SampleCtl *c = ctl + j;
-            if (!c->done)
-                reduce_slots<T, GATHER>(m, co + jj * TPB_T * 12, contrib + (size_t)j * 3 * m.nrun,
-                                        at(gr, c, j, n));
-        }
+        if (ED_PHASE(1))
+            reduce_samples<T, GATHER, SJ>(ctl, m, co, contrib, gr, j0, J);
     } else {
         for (int jj = 0; ED_PHASE(0) && jj < SJ && j0 + jj < J; jj++) {
             const int j = j0 + jj;
@@ -565,13 +575,8 @@ __global__ void __launch_bounds__(TPB_T)
             block_add(0.5 * q, 0.5 * fabs(q), &c->En, &c->Eabs);
         }
         block_sync();
-        for (int jj = 0; ED_PHASE(1) && jj < SJ && j0 + jj < J; jj++) {
-            const int j = j0 + jj;
-            SampleCtl *c = ctl + j;
-            if (!c->done)
-                reduce_slots<T, GATHER>(m, co + jj * TPB_T * 12, contrib + (size_t)j * 3 * m.nrun,
-                                        at(gr, c, j, n));
-        }
+        if (ED_PHASE(1))
+            reduce_samples<T, GATHER, SJ>(ctl, m, co, contrib, gr, j0, J);
     } else {
         for (int jj = 0; ED_PHASE(0) && jj < SJ && j0 + jj < J; jj++) {
             const int j = j0 + jj;
