@@ -130,5 +130,6 @@ int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, ed_err *err)
     (void)g;
     (void)gather;
     (void)graphs;
+    (void)batch;
     return ed_errf(err, "GPU solver unavailable: %s", ED_NO_CUDA);
 }
