@@ -51,7 +51,9 @@ constexpr int TPB = 256;   // threads per block of the vertex / marker kernels
 constexpr int TPB_T = 128; // threads per block of the tet kernels (~100-170 registers
                            // per thread: smaller blocks keep more warps resident)
 constexpr int TPB_S = 128; // threads per block of the per-sample kernels
-constexpr int NACC = 8;
+constexpr int NACC = 8;    // per-sample double accumulators (acc[j * NACC + A_*])
+// the block-reduced scatter numbers a block's corners 4 i + a in 16 bits
+static_assert(4 * TPB_T <= 65536, "corner ids of a tet block must fit in unsigned short");
 
 // Kernels with a block-wide barrier (the tet kernels) are written in two
 // phases around block_sync(). On the GPU both phases run in one pass; the
@@ -68,7 +70,7 @@ __device__ __forceinline__ void block_sync()
 #ifndef ED_GPU_EMULATE
     __syncthreads();
 #endif
-} // per-sample double accumulators (acc[j * NACC + A_*])
+}
 enum { A_DD = 0, A_NUM, A_DEN, A_RES2, A_MIS, A_RN2 };
 
 // Per-sample scalars of the inner iteration, in device memory.
@@ -406,7 +408,7 @@ template <class T, bool GATHER>
 __device__ __forceinline__ void reduce_slots(const DMesh<T> &m, const T *co, T *cj, T *g)
 {
     const int q1 = m.bs_off[blockIdx.x + 1];
-    for (int q = m.bs_off[blockIdx.x] + threadIdx.x; q < q1; q += blockDim.x) {
+    for (int q = m.bs_off[blockIdx.x] + threadIdx.x; q < q1; q += TPB_T) {
         T s0 = 0, s1 = 0, s2 = 0;
         for (int e = m.sc_ptr[q]; e < m.sc_ptr[q + 1]; e++) {
             const T *o = co + 3 * (int)m.sc_ent[e];
@@ -438,7 +440,8 @@ __device__ __forceinline__ void reduce_samples(SampleCtl *ctl, const DMesh<T> &m
         const int j = j0 + jj;
         SampleCtl *c = ctl + j;
         if (!c->done)
-            reduce_slots<T, GATHER>(m, co + jj * TPB_T * 12, contrib + (size_t)j * 3 * m.nrun,
+            reduce_slots<T, GATHER>(m, co + jj * TPB_T * 12,
+                                    GATHER ? contrib + (size_t)j * 3 * m.nrun : nullptr,
                                     at(gr, c, j, 3 * (size_t)m.nv));
     }
 }
@@ -473,9 +476,11 @@ __global__ void __launch_bounds__(TPB_T)
         double cd[3] = {0, 0, 0};
         if (ED_PHASE(0) && live) {
             load_tet(m, t, vv, Bm, cc, &vol);
-            double kd = (double)m.k[t];
-            for (int i = 0; i < 3; i++)
-                cd[i] = m.based[i] + kd * m.dird[i];
+            if constexpr (sizeof(T) != sizeof(double)) { /* the double energy of float mode */
+                double kd = (double)m.k[t];
+                for (int i = 0; i < 3; i++)
+                    cd[i] = m.based[i] + kd * m.dird[i];
+            }
         }
         for (int jj = 0; ED_PHASE(0) && jj < SJ && j0 + jj < J; jj++) {
             const int j = j0 + jj;
