@@ -114,7 +114,8 @@ int cmd_bench_gpu(int argc, char **argv)
                 "  Appends nothing: FILE.csv is written anew, one row per variant as it is\n"
                 "  measured (bandwidth from the kernels' traffic model, mesh data counted\n"
                 "  per sample). Each row also gives its results' relative difference from\n"
-                "  the first layout of the same precision (summation order only).");
+                "  the first layout of the same precision (summation order only), and the\n"
+                "  EDBENCH_GPU_* environment that gives fit --device gpu that layout.");
             return 0;
         }
         if (ed_arg_common(&a) || ed_arg_str(&a, "-o", &out) ||
@@ -189,8 +190,8 @@ int cmd_bench_gpu(int argc, char **argv)
         ed_errf(&err, "%s: cannot write", out);
         goto done;
     }
-    fprintf(f, "dataset,tets,vertices,samples,precision,layout,A,B,outer,forward_s,adjoint_s,"
-               "outer_s,forward_gbs,adjoint_gbs,peak_gbs,launches_per_outer,misfit,"
+    fprintf(f, "dataset,tets,vertices,samples,precision,layout,environment,A,B,outer,forward_s,"
+               "adjoint_s,outer_s,forward_gbs,adjoint_gbs,peak_gbs,launches_per_outer,misfit,"
                "misfit_rel_diff,grad_rel_diff\n");
     fflush(f);
     printf("bench-gpu: %s (%d tets, %d vertices, %d samples) on %s (peak %.0f GB/s), A = %d, "
@@ -206,21 +207,28 @@ int cmd_bench_gpu(int argc, char **argv)
             for (int t = 0; t < nt; t++)
                 dg += (o->grad[t] - ref.grad[t]) * (o->grad[t] - ref.grad[t]);
             dg = sqrt(dg) / fmax(ref.gnorm, 1e-300);
+            const layout *L = chosen[i];
             double fs = st.forward_s / outer, as = st.adjoint_s / outer;
-            fprintf(
-                f,
-                "%s,%d,%d,%d,%s,%s,%d,%d,%d,%.6f,%.6f,%.6f,%.1f,%.1f,%.0f,%.0f,%.12e,%.3e,%.3e\n",
-                ds.name, nt, ds.mesh.nv, ds.nsamples, p ? "float" : "double", chosen[i]->name, A, B,
-                outer, fs, as, fs + as, st.bytes_forward / st.forward_s / 1e9,
-                st.bytes_adjoint / st.adjoint_s / 1e9, peak, (double)st.launches / outer, o->misfit,
-                dm, dg);
+            double fgb = st.bytes_forward / st.forward_s / 1e9;
+            double agb = st.bytes_adjoint / st.adjoint_s / 1e9;
+            /* the environment that gives fit --device gpu this layout */
+            char env[160];
+            snprintf(env, sizeof env,
+                     "EDBENCH_GPU_ORDER=%s EDBENCH_GPU_SCATTER=%s EDBENCH_GPU_GRAPHS=%d "
+                     "EDBENCH_GPU_BATCH=%d",
+                     L->order_mesh ? "mesh" : "morton", L->gather ? "gather" : "atomic", L->graphs,
+                     L->batch);
+            fprintf(f,
+                    "%s,%d,%d,%d,%s,%s,%s,%d,%d,%d,%.6f,%.6f,%.6f,%.1f,%.1f,%.0f,%.0f,%.12e,%.3e,"
+                    "%.3e\n",
+                    ds.name, nt, ds.mesh.nv, ds.nsamples, p ? "float" : "double", L->name, env, A,
+                    B, outer, fs, as, fs + as, fgb, agb, peak, (double)st.launches / outer,
+                    o->misfit, dm, dg);
             fflush(f);
             printf("  %-6s %-20s forward %.4f s, adjoint %.4f s, outer %.4f s; %.0f / %.0f GB/s "
                    "(%.0f%% / %.0f%% of peak); results differ by %.1e (misfit), %.1e (gradient)\n",
-                   p ? "float" : "double", chosen[i]->name, fs, as, fs + as,
-                   st.bytes_forward / st.forward_s / 1e9, st.bytes_adjoint / st.adjoint_s / 1e9,
-                   peak > 0 ? 100 * st.bytes_forward / st.forward_s / 1e9 / peak : 0,
-                   peak > 0 ? 100 * st.bytes_adjoint / st.adjoint_s / 1e9 / peak : 0, dm, dg);
+                   p ? "float" : "double", L->name, fs, as, fs + as, fgb, agb,
+                   peak > 0 ? 100 * fgb / peak : 0, peak > 0 ? 100 * agb / peak : 0, dm, dg);
             fflush(stdout);
         }
     rc = 0;

@@ -13,8 +13,8 @@
 # the inner solvers alone per memory layout (OUTDIR/NAME-layouts.csv;
 # BENCH_GPU_LAYOUT_ARGS, default "--outer 3", BENCH_GPU_LAYOUTS=0 skips
 # it), and each fit then runs in the fastest layout of its precision
-# (EDBENCH_GPU_ORDER / EDBENCH_GPU_SCATTER / EDBENCH_GPU_GRAPHS set from
-# it; without the table, the default layout). The watchdog may raise A and B (a long-range
+# (the EDBENCH_GPU_* environment of its row, scripts/gpu_fastest_layout.py;
+# without the table, the default layout). The watchdog may raise A and B (a long-range
 # backtrack doubles them), so the table gives s/iter both over all plain
 # iterations and over those still at A = B = 256.
 #   bash scripts/bench_gpu.sh EDBENCH [OUTDIR]
@@ -43,17 +43,7 @@ run() { # run NAME ITERS GENERATE-ARGS...
     for prec in $precs; do
         t0=$(date +%s.%N)
         local envs
-        envs=$(python3 - "$lay" "$prec" <<'PY'
-import csv, os, sys
-if not os.path.exists(sys.argv[1]):
-    sys.exit(0)
-rows = [r for r in csv.DictReader(open(sys.argv[1])) if r["precision"] == sys.argv[2]]
-if rows:
-    best = min(rows, key=lambda r: float(r["outer_s"]))["layout"].split("-")
-    print("EDBENCH_GPU_ORDER=%s EDBENCH_GPU_SCATTER=%s EDBENCH_GPU_GRAPHS=%d EDBENCH_GPU_BATCH=%d" % (
-        best[0], best[1], 0 if best[-1] == "plain" else 1, 1 if best[-1] == "batch" else 0))
-PY
-)
+        envs=$(python3 "$(dirname "$0")/gpu_fastest_layout.py" "$lay" "$prec")
         echo "bench-gpu: $name $prec fit layout: ${envs:-default}"
         # shellcheck disable=SC2086
         env $envs "${ED[@]}" fit "$OUT/$name-data" --method type2-inexact --device gpu --precision $prec \

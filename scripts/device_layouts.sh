@@ -30,15 +30,6 @@ if [ "${LAYOUT_AGREE:-1}" = 1 ]; then
     echo "agreement: exit $?, at $((SECONDS - T0)) s"
     tail -n 6 "$OUT/accept.log"
 fi
-best() { # best CSV PRECISION -> the environment of its fastest layout
-    python3 - "$@" <<'PY'
-import csv, sys
-rows = [r for r in csv.DictReader(open(sys.argv[1])) if r["precision"] == sys.argv[2]]
-if rows:
-    b = min(rows, key=lambda r: float(r["outer_s"]))["layout"].split("-")
-    print("EDBENCH_GPU_ORDER=%s EDBENCH_GPU_SCATTER=%s EDBENCH_GPU_GRAPHS=%d EDBENCH_GPU_BATCH=%d" % (b[0], b[1], 0 if b[-1] == "plain" else 1, 1 if b[-1] == "batch" else 0))
-PY
-}
 for p in ${LAYOUT_PROBLEMS:-teddy cube}; do
     f=.carry/$p-data.tar.xz
     if [ ! -f $W/$p-data/problem.json ]; then
@@ -57,7 +48,7 @@ for p in ${LAYOUT_PROBLEMS:-teddy cube}; do
 done
 if [ "${LAYOUT_FITS:-1}" = 1 ] && [ -f "$OUT/teddy-layouts.csv" ]; then
     for prec in float double; do
-        envs=$(best "$OUT/teddy-layouts.csv" $prec)
+        envs=$(python3 scripts/gpu_fastest_layout.py "$OUT/teddy-layouts.csv" $prec)
         echo "teddy $prec fit in: ${envs:-the default layout}"
         # shellcheck disable=SC2086
         env $envs $E fit $W/teddy-data --method type2-inexact --device gpu --precision $prec \

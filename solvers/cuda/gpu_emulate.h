@@ -6,7 +6,7 @@
  * mode) against the CPU solvers. Graph capture reports failure, which the
  * solver turns into plain launches. Not for timing. A kernel with a
  * block-wide barrier is written in phases (ED_PHASE in gpu_kernels.cuh)
- * and launched with ed_emu_launch_phased; block_add has an emulated body. */
+ * and launched with its number of phases; block_add has an emulated body. */
 #ifndef ED_GPU_EMULATE_H
 #define ED_GPU_EMULATE_H
 
@@ -194,28 +194,14 @@ static inline cudaError_t cudaGraphExecDestroy(cudaGraphExec_t)
     return cudaSuccess;
 }
 
-/* the phase that an ed_emu_launch_phased launch is running */
+/* the phase of the kernel that ed_emu_launch is running */
 static int ed_emu_phase;
 
-/* kern<<<grid, tpb>>>(args...) */
+/* kern<<<grid, tpb>>>(args...) for a kernel written in nph phases separated
+ * by block-wide barriers (1 for a kernel without a barrier): every thread
+ * of a block runs phase 0, then every thread phase 1, ... */
 template <class... P, class... A>
-static inline void ed_emu_launch(void (*k)(P...), dim3 g, int tpb, A... a)
-{
-    gridDim = g;
-    blockDim = dim3((unsigned)tpb);
-    for (unsigned y = 0; y < g.y; y++)
-        for (unsigned x = 0; x < g.x; x++)
-            for (int t = 0; t < tpb; t++) {
-                blockIdx = ed_emu_uint3{x, y, 0};
-                threadIdx = ed_emu_uint3{(unsigned)t, 0, 0};
-                k(a...);
-            }
-}
-
-/* The same for a kernel with nph phases separated by block-wide barriers:
- * every thread of a block runs phase 0, then every thread phase 1, ... */
-template <class... P, class... A>
-static inline void ed_emu_launch_phased(void (*k)(P...), dim3 g, int tpb, int nph, A... a)
+static inline void ed_emu_launch(void (*k)(P...), dim3 g, int tpb, int nph, A... a)
 {
     gridDim = g;
     blockDim = dim3((unsigned)tpb);

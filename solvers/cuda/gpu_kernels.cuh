@@ -58,7 +58,7 @@ static_assert(4 * TPB_T <= 65536, "corner ids of a tet block must fit in unsigne
 // Kernels with a block-wide barrier (the tet kernels) are written in two
 // phases around block_sync(). On the GPU both phases run in one pass; the
 // host emulation runs threads one after another, so it runs each block's
-// threads once per phase (ed_emu_launch_phased), and whatever phase 1
+// threads once per phase (ed_emu_launch with 2 phases), and whatever phase 1
 // needs from phase 0 lives in __shared__ arrays.
 #ifdef ED_GPU_EMULATE
 #define ED_PHASE(p) (ed_emu_phase == (p))

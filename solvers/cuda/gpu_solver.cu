@@ -88,7 +88,20 @@ struct Base {
     std::vector<int> res_fwd, res_adj; // per-sample resets of the last calls
     // The device numbering (see renumber()): device vertex i is the mesh's
     // vertex v_old[i], device tet t is the mesh's tet t_old[t].
-    std::vector<int> v_old, v_new, t_old;
+    std::vector<int> v_old, t_old;
+    // A per-vertex 3-vector from the mesh's numbering to the device's, and back.
+    template <class T> void to_device_order(const double *h, T *d) const
+    {
+        for (int v = 0; v < nv; v++)
+            for (int i = 0; i < 3; i++)
+                d[3 * (size_t)v + i] = (T)h[3 * (size_t)v_old[v] + i];
+    }
+    template <class T> void to_mesh_order(const T *d, double *h) const
+    {
+        for (int v = 0; v < nv; v++)
+            for (int i = 0; i < 3; i++)
+                h[3 * (size_t)v_old[v] + i] = (double)d[3 * (size_t)v + i];
+    }
     virtual ~Base()
     {
     }
@@ -215,15 +228,18 @@ template <class P> static int upload(P *d, const P *h, size_t count, ed_err *err
 }
 
 // Launches a kernel into the context's stream, counting it and its traffic.
+// nph: the kernel's phases around block-wide barriers (ED_PHASE in
+// gpu_kernels.cuh), which only the host emulation runs one by one.
 template <class... P, class... A>
-static int launch(Base &c, void (*kern)(P...), dim3 grid, int tpb, double bytes, ed_err *err,
-                  A... args)
+static int launch_n(Base &c, int nph, void (*kern)(P...), dim3 grid, int tpb, double bytes,
+                    ed_err *err, A... args)
 {
     if (grid.x == 0 || grid.y == 0)
         return 0;
 #ifdef ED_GPU_EMULATE
-    ed_emu_launch(kern, grid, tpb, args...);
+    ed_emu_launch(kern, grid, tpb, nph, args...);
 #else
+    (void)nph;
     kern<<<grid, tpb, 0, c.st>>>(args...);
 #endif
     c.launches++;
@@ -232,22 +248,11 @@ static int launch(Base &c, void (*kern)(P...), dim3 grid, int tpb, double bytes,
     return 0;
 }
 
-// The same for a kernel written in two phases around a block-wide barrier
-// (ED_PHASE in gpu_kernels.cuh).
 template <class... P, class... A>
-static int launch_phased(Base &c, void (*kern)(P...), dim3 grid, int tpb, double bytes, ed_err *err,
-                         A... args)
+static int launch(Base &c, void (*kern)(P...), dim3 grid, int tpb, double bytes, ed_err *err,
+                  A... args)
 {
-#ifdef ED_GPU_EMULATE
-    if (grid.x == 0 || grid.y == 0)
-        return 0;
-    ed_emu_launch_phased(kern, grid, tpb, 2, args...);
-    c.launches++;
-    c.cur_bytes += bytes;
-    return 0;
-#else
-    return launch(c, kern, grid, tpb, bytes, err, args...);
-#endif
+    return launch_n(c, 1, kern, grid, tpb, bytes, err, args...);
 }
 
 // ---- traffic estimates (bytes loaded + stored; atomics count twice) ---------
@@ -291,10 +296,10 @@ static int tet_kernel(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, do
     const unsigned nbt = nblk(c.nt, TPB_T), nbs = nblk(c.max_spr, TPB_T);
     const dim3 gt(nbt + nbs, nblk(c.J, SJ));
     if (hvp)
-        return launch_phased(c, k_tet_hvp<T, GATHER, SJ>, gt, TPB_T, bytes, err, c.ctl, c.mesh(),
-                             c.springs(), xfix, x, g, c.contrib, (int)nbt, c.J);
-    return launch_phased(c, k_tet_grad<T, GATHER, SJ>, gt, TPB_T, bytes, err, c.ctl, c.mesh(),
-                         c.springs(), x, g, c.contrib, (int)nbt, c.J);
+        return launch_n(c, 2, k_tet_hvp<T, GATHER, SJ>, gt, TPB_T, bytes, err, c.ctl, c.mesh(),
+                        c.springs(), xfix, x, g, c.contrib, (int)nbt, c.J);
+    return launch_n(c, 2, k_tet_grad<T, GATHER, SJ>, gt, TPB_T, bytes, err, c.ctl, c.mesh(),
+                    c.springs(), x, g, c.contrib, (int)nbt, c.J);
 }
 
 // One pass of a tet kernel over all samples: energy + gradient at x into g
@@ -480,11 +485,11 @@ static uint64_t spread3(uint64_t x)
 // and tets sorted by their lowest new vertex (ties in file order).
 // order_mesh keeps the file's numbering (for comparison). Results are the
 // same up to the order of floating-point sums.
-static void renumber(Base &c, const ed_mesh *m, int order_mesh)
+static void renumber(Base &c, const ed_mesh *m, int order_mesh, std::vector<int> &v_new)
 {
     const int nv = m->nv, nt = m->nt;
     c.v_old.resize(nv);
-    c.v_new.resize(nv);
+    v_new.resize(nv);
     c.t_old.resize(nt);
     for (int v = 0; v < nv; v++)
         c.v_old[v] = v;
@@ -512,13 +517,13 @@ static void renumber(Base &c, const ed_mesh *m, int order_mesh)
                          [&](int a, int b) { return key[a] < key[b]; });
     }
     for (int v = 0; v < nv; v++)
-        c.v_new[c.v_old[v]] = v;
+        v_new[c.v_old[v]] = v;
     if (!order_mesh) {
         std::vector<int> low(nt);
         for (int t = 0; t < nt; t++) {
             const int *q = m->tet + 4 * (size_t)t;
-            low[t] = std::min(std::min(c.v_new[q[0]], c.v_new[q[1]]),
-                              std::min(c.v_new[q[2]], c.v_new[q[3]]));
+            low[t] =
+                std::min(std::min(v_new[q[0]], v_new[q[1]]), std::min(v_new[q[2]], v_new[q[3]]));
         }
         std::stable_sort(c.t_old.begin(), c.t_old.end(),
                          [&](int a, int b) { return low[a] < low[b]; });
@@ -596,8 +601,9 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
         c.dir[i] = ds->mat.dir[i];
     }
     // mesh, in the device numbering
-    renumber(c, m, order_mesh);
-    const std::vector<int> &v_new = c.v_new, &v_old = c.v_old, &t_old = c.t_old;
+    std::vector<int> v_new; // the inverse of c.v_old, for the mesh's indices
+    renumber(c, m, order_mesh, v_new);
+    const std::vector<int> &t_old = c.t_old;
     {
         std::vector<int4> tv(nt);
         std::vector<T> bm(9 * (size_t)nt), vol(nt);
@@ -641,10 +647,7 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
                 c.max_spr = s->nspring;
             if (s->nmarker > c.max_mk)
                 c.max_mk = s->nmarker;
-            for (int v = 0; v < nv; v++)
-                for (int i = 0; i < 3; i++)
-                    fe[(size_t)j * n + 3 * (size_t)v + i] =
-                        (T)sys->fext[j][3 * (size_t)v_old[v] + i];
+            c.to_device_order(sys->fext[j], &fe[(size_t)j * n]);
         }
         c.nspr = soff[J];
         c.nmk = moff[J];
@@ -685,9 +688,7 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
     {
         std::vector<T> X(Jn);
         for (int j = 0; j < J; j++)
-            for (int v = 0; v < nv; v++)
-                for (int i = 0; i < 3; i++)
-                    X[(size_t)j * n + 3 * (size_t)v + i] = (T)m->X[3 * (size_t)v_old[v] + i];
+            c.to_device_order(m->X, &X[(size_t)j * n]);
         if (upload(c.x, X.data(), Jn, err) || upload(c.xprev, X.data(), Jn, err) ||
             upload(c.xt, X.data(), Jn, err))
             return -1;
@@ -721,17 +722,13 @@ static int states_io(Ctx<T> &c, double *const *h, T *d, int to_device, ed_err *e
     for (int j = 0; j < c.J; j++) {
         T *dj = d + (size_t)j * c.n;
         if (to_device) {
-            for (int v = 0; v < c.nv; v++)
-                for (int i = 0; i < 3; i++)
-                    buf[3 * (size_t)v + i] = (T)h[j][3 * (size_t)c.v_old[v] + i];
+            c.to_device_order(h[j], buf.data());
             CK(cudaMemcpyAsync(dj, buf.data(), sizeof(T) * c.n, cudaMemcpyHostToDevice, c.st));
             CK(cudaStreamSynchronize(c.st));
         } else {
             CK(cudaMemcpyAsync(buf.data(), dj, sizeof(T) * c.n, cudaMemcpyDeviceToHost, c.st));
             CK(cudaStreamSynchronize(c.st));
-            for (int v = 0; v < c.nv; v++)
-                for (int i = 0; i < 3; i++)
-                    h[j][3 * (size_t)c.v_old[v] + i] = (double)buf[3 * (size_t)v + i];
+            c.to_mesh_order(buf.data(), h[j]);
         }
     }
     return 0;
