@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # `make bench-variants`: the descent variants side by side on a reduced teddy,
-# each fit with the same wall-clock budget, one thread and one fit at a time.
+# each fit with the same wall-clock budget and one thread.
 #
 #   bash scripts/bench_variants.sh PATH/TO/edbench
 #
 # Groups (every run is a `fit --method ... --threads 1 --time-limit BUDGET`):
-#   pairs  exact vs inexact twins: type1, type2, type3 (gradient descent) and
-#          type1 with --lbfgs
+#   pairs  exact vs inexact twins: type1, type2, type3 (gradient descent)
+#   lbfgs  the same six methods with --lbfgs
 #   eta    type2-inexact with --eta 0, 0.9, 1 and opt
 #   dual   type2-inexact with --dual-step off, on (ratio 1.5) and --dual-ratio 3
 #   gamma  type2-inexact with --gamma auto and 0 (the strict Armijo condition)
@@ -15,6 +15,10 @@
 #
 # Environment:
 #   BENCH_VARIANTS_TIME  seconds per fit (default 60)
+#   BENCH_VARIANTS_GROUPS  the groups to run, e.g. "pairs lbfgs" (default: all);
+#                        only the runs that these groups show are fitted
+#   BENCH_VARIANTS_JOBS  fits at a time (default 1). With 2, the twins of a
+#                        pair run side by side, so both see the same load.
 #   BENCH_VARIANTS_OUT   output folder (default results/bench-variants; a relative
 #                        path is taken from the repository root, where the script runs)
 #
@@ -66,6 +70,7 @@ step "dataset: $("$EDBENCH" info "$DATA")"
 
 # ---- the fits ----------------------------------------------------------------
 # run folder | fit arguments
+# (twins next to each other: with BENCH_VARIANTS_JOBS=2 they run together)
 RUNS=(
     "type1-exact|--method type1-exact"
     "type1-inexact|--method type1-inexact"
@@ -75,6 +80,10 @@ RUNS=(
     "type3-inexact|--method type3-inexact"
     "type1-exact-lbfgs|--method type1-exact --lbfgs"
     "type1-inexact-lbfgs|--method type1-inexact --lbfgs"
+    "type2-exact-lbfgs|--method type2-exact --lbfgs"
+    "type2-inexact-lbfgs|--method type2-inexact --lbfgs"
+    "type3-exact-lbfgs|--method type3-exact --lbfgs"
+    "type3-inexact-lbfgs|--method type3-inexact --lbfgs"
     "type2-inexact-eta0|--method type2-inexact --eta 0"
     "type2-inexact-eta0.9|--method type2-inexact --eta 0.9"
     "type2-inexact-eta1|--method type2-inexact --eta 1"
@@ -84,26 +93,79 @@ RUNS=(
 )
 # group | label=run folder ...
 GROUPS_=(
-    "pairs|type1-exact=type1-exact type1-inexact=type1-inexact type2-exact=type2-exact type2-inexact=type2-inexact type3-exact=type3-exact type3-inexact=type3-inexact type1-exact-lbfgs=type1-exact-lbfgs type1-inexact-lbfgs=type1-inexact-lbfgs"
+    "pairs|type1-exact=type1-exact type1-inexact=type1-inexact type2-exact=type2-exact type2-inexact=type2-inexact type3-exact=type3-exact type3-inexact=type3-inexact"
+    "lbfgs|type1-exact=type1-exact-lbfgs type1-inexact=type1-inexact-lbfgs type2-exact=type2-exact-lbfgs type2-inexact=type2-inexact-lbfgs type3-exact=type3-exact-lbfgs type3-inexact=type3-inexact-lbfgs"
     "eta|eta-0=type2-inexact-eta0 eta-0.9=type2-inexact-eta0.9 eta-1=type2-inexact-eta1 eta-opt=type2-inexact"
     "dual|dual-off=type2-inexact-dual-off dual-on-ratio1.5=type2-inexact dual-on-ratio3=type2-inexact-dual-ratio3"
     "gamma|gamma-auto=type2-inexact gamma-0=type2-inexact-gamma0"
 )
-i=0
+# the selected groups, and the runs that they show (in the order of RUNS)
+JOBS=${BENCH_VARIANTS_JOBS:-1}
+[[ $JOBS =~ ^[1-9][0-9]*$ ]] || die "BENCH_VARIANTS_JOBS must be a positive integer, got '$JOBS'"
+if [ -n "${BENCH_VARIANTS_GROUPS:-}" ]; then
+    sel=()
+    for want in $BENCH_VARIANTS_GROUPS; do
+        found=0
+        for g in "${GROUPS_[@]}"; do
+            if [ "${g%%|*}" = "$want" ]; then
+                sel+=("$g")
+                found=1
+            fi
+        done
+        [ $found = 1 ] || die "BENCH_VARIANTS_GROUPS: unknown group '$want' (pairs, lbfgs, eta, dual, gamma)"
+    done
+    GROUPS_=("${sel[@]}")
+fi
+shown=" "
+for g in "${GROUPS_[@]}"; do
+    for lr in ${g#*|}; do shown+="${lr#*=} "; done
+done
+sel=()
 for r in "${RUNS[@]}"; do
-    i=$((i + 1))
-    name=${r%%|*}
-    read -r -a args <<<"${r#*|}"
-    step "fit $i/${#RUNS[@]}: ${args[*]} -> $OUT/$name"
+    [[ $shown == *" ${r%%|*} "* ]] && sel+=("$r")
+done
+RUNS=("${sel[@]}")
+
+# one fit; its exit status tells the loop below whether it wrote a summary
+run_fit() {
+    local i=$1 name=$2 t0
+    shift 2
     t0=$(date +%s)
-    if ! "$EDBENCH" fit "$DATA" "${args[@]}" --threads 1 --time-limit "$BUDGET" --force \
+    step "fit $i/${#RUNS[@]}: $* -> $OUT/$name"
+    if ! "$EDBENCH" fit "$DATA" "$@" --threads 1 --time-limit "$BUDGET" --force \
         -o "$OUT/$name" >"$OUT/$name.log" 2>&1; then
         tail -n 5 "$OUT/$name.log" >&2
-        die "fit ${args[*]} failed (full output: $OUT/$name.log)"
+        echo "$BENCH_NAME: error: fit $* failed (full output: $OUT/$name.log)" >&2
+        return 1
     fi
-    [ -f "$OUT/$name/summary.json" ] || die "$OUT/$name: the fit wrote no summary.json"
+    if [ ! -f "$OUT/$name/summary.json" ]; then
+        echo "$BENCH_NAME: error: $OUT/$name: the fit wrote no summary.json" >&2
+        return 1
+    fi
     step "fit $i/${#RUNS[@]}: $(tail -n 1 "$OUT/$name.log") [$(($(date +%s) - t0)) s wall]"
+}
+i=0
+failed=0
+running=0
+for r in "${RUNS[@]}"; do
+    i=$((i + 1))
+    read -r -a args <<<"${r#*|}"
+    if [ "$JOBS" = 1 ]; then
+        run_fit $i "${r%%|*}" "${args[@]}" || die "stopped after a failed fit"
+        continue
+    fi
+    run_fit $i "${r%%|*}" "${args[@]}" &
+    running=$((running + 1))
+    if [ $running -ge "$JOBS" ]; then
+        wait -n || failed=$((failed + 1))
+        running=$((running - 1))
+    fi
 done
+while [ $running -gt 0 ]; do
+    wait -n || failed=$((failed + 1))
+    running=$((running - 1))
+done
+[ $failed = 0 ] || die "$failed fit(s) failed (messages above)"
 
 # ---- the plots ---------------------------------------------------------------
 # Each group's runs are linked under groups/<group>/ with their plot labels as
@@ -133,11 +195,11 @@ CPU=$(sed -n 's/^model name[[:space:]]*:[[:space:]]*//p' /proc/cpuinfo 2>/dev/nu
 [ -n "$CPU" ] || CPU=$(uname -m)
 MEM=$(awk '/^MemTotal/ {printf "%.0f GiB", $2 / 1048576}' /proc/meminfo 2>/dev/null || echo "?")
 python3 - "$OUT" "$BUDGET" "$CPU, $(nproc) cores (nproc), $MEM" "$(date -u +"%Y-%m-%d %H:%M:%S UTC")" \
-    "$("$EDBENCH" --version 2>/dev/null || echo "edbench unknown")" "${RUNS[@]}" -- "${GROUPS_[@]}" <<'EOF'
+    "$("$EDBENCH" --version 2>/dev/null || echo "edbench unknown")" "$JOBS" "${RUNS[@]}" -- "${GROUPS_[@]}" <<'EOF'
 import csv, json, math, os, re, sys
 
-out, budget, machine, date, version = sys.argv[1:6]
-rest = sys.argv[6:]
+out, budget, machine, date, version, jobs = sys.argv[1:7]
+rest = sys.argv[7:]
 sep = rest.index("--")
 runs = [r.split("|", 1) for r in rest[:sep]]
 groups = [g.split("|", 1) for g in rest[sep + 1:]]
@@ -234,7 +296,8 @@ except (OSError, ValueError, KeyError):
 md = ["# Descent variants: reduced teddy, %s s per fit" % budget, "",
       "- machine: %s" % machine, "- date: %s" % date, "- build: %s" % version,
       "- dataset: `generate teddy --tets 8000 --samples 4 --seed 1` (%s)" % ds,
-      "- every fit: `--threads 1 --time-limit %s`, one fit at a time" % budget,
+      "- every fit: `--threads 1 --time-limit %s`, %s" % (
+          budget, "one fit at a time" if jobs == "1" else "%s fits at a time (twins side by side)" % jobs),
       "- target: 2 x the best final exact objective over all runs = %.4e" % target, ""]
 
 def emit(rows):

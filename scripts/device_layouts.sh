@@ -58,4 +58,17 @@ if [ "${LAYOUT_FITS:-1}" = 1 ] && [ -f "$OUT/teddy-layouts.csv" ]; then
         cut -d, -f1-4,8,9,12-15 "$OUT/teddy-fit-$prec/iterations.csv" | sed -n '1,4p;$p'
     done
 fi
+# 5. unless LAYOUT_NCU=0, and while the call has time left: Nsight Compute
+#    on the teddy's float tet, gather and vertex kernels, per batched layout
+if [ "${LAYOUT_NCU:-1}" = 1 ] && command -v ncu >/dev/null && [ -f $W/teddy-data/problem.json ]; then
+    for lay in ${LAYOUT_NCU_LAYOUTS:-morton-atomic-batch morton-gather-batch}; do
+        [ $((SECONDS - T0)) -gt ${LAYOUT_NCU_UNTIL:-420} ] && break
+        EDBENCH_GPU_GRAPHS=0 timeout 90 ncu --target-processes all -k 'regex:k_tet|k_gather|k_vec|k_decide' \
+            --launch-skip 400 --launch-count 8 --section SpeedOfLight --section Occupancy \
+            --section MemoryWorkloadAnalysis --section LaunchStats \
+            $E bench-gpu $W/teddy-data -o $W/ncu-$lay.csv --outer 1 --precision float \
+            --layouts $lay >"$OUT/ncu-$lay.txt" 2>&1
+        echo "ncu $lay: exit $?, at $((SECONDS - T0)) s"
+    done
+fi
 echo "done at $((SECONDS - T0)) s"
