@@ -10,8 +10,9 @@
 #      size with 20 samples), options $LAYOUT_ARGS (default "--outer 3"),
 #      for the skull $LAYOUT_SKULL_ARGS (2 outer iterations, 4 layouts);
 #   4. unless LAYOUT_FITS=0: on the teddy, type2-inexact fits at A = B = 256
-#      in each precision for $LAYOUT_FIT_TIME seconds (default 30), in the
-#      fastest layout of the table, for s/iter and time to a k error.
+#      for $LAYOUT_FIT_TIME seconds (default 30) each, in the fastest layout
+#      of the table, for s/iter and time to a k error: $LAYOUT_FIT_RUNS
+#      (default "float:gd float:lbfgs"; PRECISION:gd|lbfgs).
 #   bash scripts/device_layouts.sh OUTDIR
 set -u
 cd "$(dirname "$0")/.."
@@ -25,8 +26,8 @@ lscpu | grep -E 'Model name|^CPU\(s\)'
 EDBENCH_GPU_BENCH_RES=0 timeout 120 bash scripts/device_run.sh test_gpu >"$OUT/test_gpu.log" 2>&1
 echo "test_gpu: exit $?, $(tail -n 1 "$OUT/test_gpu.log"), at $((SECONDS - T0)) s"
 if [ "${LAYOUT_AGREE:-1}" = 1 ]; then
-    OMP_NUM_THREADS=8 EMU_FIT_DATA="teddy --tets 8000 --samples 4" EMU_FIT_METHODS=type2-inexact \
-        timeout 200 bash tests/emu_fit_gpu.sh "$E" "$E" "$OUT/accept" >"$OUT/accept.log" 2>&1
+    OMP_NUM_THREADS=8 EMU_FIT_DATA="teddy --tets 8000 --samples 4" \
+        EMU_FIT_METHODS="type2-inexact type2-inexact+lbfgs" timeout 240 bash tests/emu_fit_gpu.sh "$E" "$E" "$OUT/accept" >"$OUT/accept.log" 2>&1
     echo "agreement: exit $?, at $((SECONDS - T0)) s"
     tail -n 6 "$OUT/accept.log"
 fi
@@ -47,15 +48,19 @@ for p in ${LAYOUT_PROBLEMS:-teddy cube}; do
     echo "$p layouts done at $((SECONDS - T0)) s"
 done
 if [ "${LAYOUT_FITS:-1}" = 1 ] && [ -f "$OUT/teddy-layouts.csv" ]; then
-    for prec in float double; do
-        envs=$(python3 scripts/gpu_fastest_layout.py "$OUT/teddy-layouts.csv" $prec)
-        echo "teddy $prec fit in: ${envs:-the default layout}"
+    for run in ${LAYOUT_FIT_RUNS:-float:gd float:lbfgs}; do
+        prec=${run%%:*}
+        upd=()
+        [ "${run#*:}" = lbfgs ] && upd=(--lbfgs)
+        envs=$(python3 scripts/gpu_fastest_layout.py "$OUT/teddy-layouts.csv" "$prec")
+        echo "teddy $run fit in: ${envs:-the default layout}"
+        name=teddy-fit-$prec-${run#*:}
         # shellcheck disable=SC2086
-        env $envs $E fit $W/teddy-data --method type2-inexact --device gpu --precision $prec \
-            --A 256 --B 256 --iters 100000 --time-limit "${LAYOUT_FIT_TIME:-30}" \
-            -o "$OUT/teddy-fit-$prec" --force -q >"$OUT/teddy-fit-$prec.log" 2>&1
-        echo "teddy $prec fit: exit $?, at $((SECONDS - T0)) s"
-        cut -d, -f1-4,8,9,12-15 "$OUT/teddy-fit-$prec/iterations.csv" | sed -n '1,4p;$p'
+        env $envs $E fit $W/teddy-data --method type2-inexact "${upd[@]}" --device gpu \
+            --precision "$prec" --A 256 --B 256 --iters 100000 --time-limit "${LAYOUT_FIT_TIME:-30}" \
+            -o "$OUT/$name" --force -q >"$OUT/$name.log" 2>&1
+        echo "teddy $run fit: exit $?, at $((SECONDS - T0)) s"
+        cut -d, -f1-4,8,9,12-15 "$OUT/$name/iterations.csv" | sed -n '1,4p;$p'
     done
 fi
 # 5. unless LAYOUT_NCU=0, and while the call has time left: Nsight Compute

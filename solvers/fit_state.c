@@ -97,9 +97,9 @@ int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const 
         memcpy(fs->xprev[j], sys->mesh->X, sizeof(double) * (size_t)n);
     }
     if (o->device_gpu) {
-        if (o->forward != ED_FWD_CHEBYSHEV || o->exact || o->update != ED_UPD_GD) {
+        if (o->forward != ED_FWD_CHEBYSHEV || o->exact || o->update == ED_UPD_SQP) {
             ed_errf(err, "--device gpu runs the inexact Chebyshev forward (type2-inexact, "
-                         "type3-inexact) with gradient descent");
+                         "type3-inexact) with gradient descent or --lbfgs");
             goto fail;
         }
         if (ed_gpu_create(&fs->gpu, sys, o->gpu_float, err))
@@ -521,11 +521,26 @@ double fs_k_rel_err(const ed_fit_state *fs, const double *k)
     return sqrt(num / den);
 }
 
-int fs_checkpoint_alloc(ed_fit_checkpoint *c, const ed_fit_state *fs, ed_err *err)
+int fs_checkpoint_alloc(ed_fit_checkpoint *c, ed_fit_state *fs, ed_err *err)
 {
     memset(c, 0, sizeof *c);
     c->J = fs->J;
     c->n = fs->n;
+    c->gpu_slot = -1;
+    if (fs->gpu) {
+        int s = 0;
+        while (s < ED_GPU_CHECKPOINTS && (fs->gpu_slots >> s & 1u))
+            s++;
+        if (s == ED_GPU_CHECKPOINTS)
+            return ed_errf(err, "GPU: all %d checkpoint slots are in use", ED_GPU_CHECKPOINTS);
+        c->misfit = ed_calloc((size_t)fs->J, sizeof(double), err);
+        if (!c->misfit)
+            return -1;
+        fs->gpu_slots |= 1u << s;
+        c->gpu_slot = s;
+        c->owner = fs;
+        return 0;
+    }
     c->x = alloc_rows(fs->J, fs->n, err);
     c->xprev = alloc_rows(fs->J, fs->n, err);
     c->lam = alloc_rows(fs->J, fs->n, err);
@@ -541,9 +556,9 @@ void fs_checkpoint_save(ed_fit_checkpoint *c, const ed_fit_state *fs)
 {
     size_t b = sizeof(double) * (size_t)fs->n;
     if (fs->gpu) {
-        /* the states stay on the device; one checkpoint slot there */
+        /* the states stay on the device, in the checkpoint's slot there */
         ed_err e;
-        if (ed_gpu_checkpoint_save(fs->gpu, &e))
+        if (ed_gpu_checkpoint_save(fs->gpu, c->gpu_slot, &e))
             ed_log(0, "gpu: checkpoint failed: %s", e.msg);
         for (int j = 0; j < fs->J; j++)
             c->misfit[j] = fs->misfit[j];
@@ -562,7 +577,7 @@ void fs_checkpoint_restore(const ed_fit_checkpoint *c, ed_fit_state *fs)
     size_t b = sizeof(double) * (size_t)fs->n;
     if (fs->gpu) {
         ed_err e;
-        if (ed_gpu_checkpoint_restore(fs->gpu, &e))
+        if (ed_gpu_checkpoint_restore(fs->gpu, c->gpu_slot, &e))
             ed_log(0, "gpu: checkpoint restore failed: %s", e.msg);
         for (int j = 0; j < fs->J; j++)
             fs->misfit[j] = c->misfit[j];
@@ -581,6 +596,8 @@ void fs_checkpoint_restore(const ed_fit_checkpoint *c, ed_fit_state *fs)
 
 void fs_checkpoint_free(ed_fit_checkpoint *c)
 {
+    if (c->owner && c->gpu_slot >= 0)
+        c->owner->gpu_slots &= ~(1u << c->gpu_slot);
     free_rows(c->x, c->J);
     free_rows(c->xprev, c->J);
     free_rows(c->lam, c->J);

@@ -30,6 +30,7 @@ typedef struct {
     double *gk;          /* nthreads * nt gradient scratch */
     ed_gpu *gpu;         /* --device gpu: states live on the device */
     int host_x_stale;    /* the device's accepted x is newer than fs->x */
+    unsigned gpu_slots;  /* device checkpoint slots in use (bit s: slot s) */
 } ed_fit_state;
 
 int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const double *k0,
@@ -61,14 +62,18 @@ int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *mis
 double fs_k_rel_err(const ed_fit_state *fs, const double *k);
 double fs_residual_norm(const ed_fit_state *fs); /* sqrt(sum |Sx - y|^2) of the accepted state */
 
-/* Copies of the accepted state, for the watchdog's checkpoint. */
+/* Copies of the accepted state, for the watchdog's checkpoint (and
+ * L-BFGS's last accepted point). With --device gpu the copies stay on the
+ * device, in one of its ED_GPU_CHECKPOINTS slots. */
 typedef struct {
-    double **x, **xprev, **lam;
+    double **x, **xprev, **lam; /* host copies (CPU runs only) */
     double *misfit;
     int J, n;
+    ed_fit_state *owner; /* GPU runs: whose slot this is */
+    int gpu_slot;        /* -1: none */
 } ed_fit_checkpoint;
 
-int fs_checkpoint_alloc(ed_fit_checkpoint *c, const ed_fit_state *fs, ed_err *err);
+int fs_checkpoint_alloc(ed_fit_checkpoint *c, ed_fit_state *fs, ed_err *err);
 void fs_checkpoint_save(ed_fit_checkpoint *c, const ed_fit_state *fs);
 void fs_checkpoint_restore(const ed_fit_checkpoint *c, ed_fit_state *fs);
 void fs_checkpoint_free(ed_fit_checkpoint *c);

@@ -1,12 +1,15 @@
 #!/usr/bin/env bash
 # fit --device gpu against the CPU, with the CUDA source run on the host
-# (edbench_emu): type2-inexact and type3-inexact agree with the CPU run in
+# (edbench_emu): type2-inexact, type3-inexact and type2-inexact with --lbfgs
+# (two device checkpoints: L-BFGS's last accepted point and the watchdog's)
+# agree with the CPU run in
 # the objective to 1e-6 relative over the first 10 iterations (double), and
 # the final k_rel_err agrees within 1% (double and float).
 # On a machine with a GPU the same script runs the CUDA build; CPU and GPU
 # may be commands ("bash scripts/device_run.sh edbench"), and
 # EMU_FIT_DATA sets the dataset (default "cube --res 4"), EMU_FIT_METHODS
-# the methods (default "type2-inexact type3-inexact").
+# the methods (default "type2-inexact type3-inexact type2-inexact+lbfgs";
+# NAME+lbfgs adds --lbfgs).
 #   tests/emu_fit_gpu.sh CPU-EDBENCH GPU-EDBENCH [LOGDIR]
 set -u
 read -r -a CPU <<<"$1"
@@ -35,13 +38,17 @@ print("objective over 10 iterations: worst relative difference %.2e; final k_rel
 sys.exit(0 if worst <= otol and kd <= ktol and len(a) == len(b) else 1)
 PY
 }
-for m in ${EMU_FIT_METHODS:-type2-inexact type3-inexact}; do
-    "${CPU[@]}" fit "$T/c" --method $m --iters 20 --P 5 -o "$T/$m-cpu" -q
+for spec in ${EMU_FIT_METHODS:-type2-inexact type3-inexact type2-inexact+lbfgs}; do
+    m=${spec%+lbfgs}
+    opt=()
+    [ "$m" != "$spec" ] && opt=(--lbfgs)
+    m=${spec/+/-}
+    "${CPU[@]}" fit "$T/c" --method "${spec%+lbfgs}" "${opt[@]}" --iters 20 --P 5 -o "$T/$m-cpu" -q
     ok test $? -eq 0
-    "${GPU[@]}" fit "$T/c" --method $m --iters 20 --P 5 --device gpu -o "$T/$m-gpu" -q
+    "${GPU[@]}" fit "$T/c" --method "${spec%+lbfgs}" "${opt[@]}" --iters 20 --P 5 --device gpu -o "$T/$m-gpu" -q
     ok test $? -eq 0
     ok cmp_runs "$T/$m-cpu" "$T/$m-gpu" 1e-6 0.01
-    "${GPU[@]}" fit "$T/c" --method $m --iters 20 --P 5 --device gpu --precision float -o "$T/$m-gpuf" -q
+    "${GPU[@]}" fit "$T/c" --method "${spec%+lbfgs}" "${opt[@]}" --iters 20 --P 5 --device gpu --precision float -o "$T/$m-gpuf" -q
     ok test $? -eq 0
     ok cmp_runs "$T/$m-cpu" "$T/$m-gpuf" 1e-2 0.01
 done

@@ -209,9 +209,16 @@ static void compare(const ed_system *sys, ed_gpu *g, const tolerances *tol, cons
     int ok_c[16], ok_g[16], rs_c[16], rs_g[16];
     double *gr_c = malloc(sizeof(double) * nt), *gr_g = malloc(sizeof(double) * nt);
     double **xg = rows(J, n), **lg = rows(J, n);
-    double **ck_x = rows(J, n), **ck_lam = rows(J, n);
+    double **ck_x = rows(J, n), **ck_lam = rows(J, n), **ck1_x = rows(J, n);
     char what[128];
     CHECK(ed_gpu_upload_states(g, c.x, c.xprev, c.lam, &err) == 0, "upload: %s", err.msg);
+    /* slot 1 holds the start (as L-BFGS keeps its last accepted point
+     * beside the watchdog's checkpoint in slot 0) */
+    CHECK(ed_gpu_checkpoint_restore(g, 1, &err) != 0, "restoring an unsaved slot fails");
+    CHECK(ed_gpu_checkpoint_save(g, ED_GPU_CHECKPOINTS, &err) != 0, "no slot %d",
+          ED_GPU_CHECKPOINTS);
+    CHECK(ed_gpu_checkpoint_save(g, 1, &err) == 0, "checkpoint save (slot 1): %s", err.msg);
+    copy_rows(ck1_x, c.x, J, n);
 
     /* trials with eq. 14's eta at k1 (eta 0: x = xprev), k2 = 0.9 k1 and
      * k3 = 0.85 k1 (the trend continues: eta in (0, eta0), unclamped), each
@@ -225,7 +232,7 @@ static void compare(const ed_system *sys, ed_gpu *g, const tolerances *tol, cons
     for (int s = 0; s < 4; s++) {
         if (s == 3) {
             /* checkpoint before the last step */
-            CHECK(ed_gpu_checkpoint_save(g, &err) == 0, "checkpoint save: %s", err.msg);
+            CHECK(ed_gpu_checkpoint_save(g, 0, &err) == 0, "checkpoint save: %s", err.msg);
             copy_rows(ck_x, c.x, J, n);
             copy_rows(ck_lam, c.lam, J, n);
         }
@@ -284,7 +291,7 @@ static void compare(const ed_system *sys, ed_gpu *g, const tolerances *tol, cons
     }
 
     /* restore: the accepted states and lam from before the last trial */
-    CHECK(ed_gpu_checkpoint_restore(g, &err) == 0, "checkpoint restore: %s", err.msg);
+    CHECK(ed_gpu_checkpoint_restore(g, 0, &err) == 0, "checkpoint restore: %s", err.msg);
     CHECK(ed_gpu_download_x(g, xg, &err) == 0 && ed_gpu_download_lam(g, lg, &err) == 0,
           "download: %s", err.msg);
     double rx = rel_rows(xg, ck_x, ck_x, J, n, X), rl = rel_rows(lg, ck_lam, ck_lam, J, n, NULL);
@@ -294,13 +301,27 @@ static void compare(const ed_system *sys, ed_gpu *g, const tolerances *tol, cons
           rl);
     /* restoring twice gives the same (device copies are unchanged) */
     double **xg2 = rows(J, n);
-    CHECK(ed_gpu_checkpoint_restore(g, &err) == 0 && ed_gpu_download_x(g, xg2, &err) == 0,
+    CHECK(ed_gpu_checkpoint_restore(g, 0, &err) == 0 && ed_gpu_download_x(g, xg2, &err) == 0,
           "second restore: %s", err.msg);
     int same = 1;
     for (int j = 0; j < J; j++)
         same &= !memcmp(xg[j], xg2[j], sizeof(double) * (size_t)n);
     CHECK(same, "%s: restore is exact", tol->name);
+    /* slot 1 still holds the start, and restoring it leaves slot 0 as it was */
+    CHECK(ed_gpu_checkpoint_restore(g, 1, &err) == 0 && ed_gpu_download_x(g, xg2, &err) == 0,
+          "restore (slot 1): %s", err.msg);
+    double r1 = rel_rows(xg2, ck1_x, ck1_x, J, n, X);
+    printf("%s checkpoint slot 1 restore: x %.2e (against the start)\n", tol->name, r1);
+    CHECK(r1 <= tol->tol_x, "%s slot 1 restore: x %.3g", tol->name, r1);
+    CHECK(rel_rows(xg2, xg, xg, J, n, X) > 10 * tol->tol_x, "%s: the two slots differ", tol->name);
+    CHECK(ed_gpu_checkpoint_restore(g, 0, &err) == 0 && ed_gpu_download_x(g, xg2, &err) == 0,
+          "restore (slot 0 again): %s", err.msg);
+    same = 1;
+    for (int j = 0; j < J; j++)
+        same &= !memcmp(xg[j], xg2[j], sizeof(double) * (size_t)n);
+    CHECK(same, "%s: slot 0 is unchanged by slot 1", tol->name);
     free_rows(xg2, J);
+    free_rows(ck1_x, J);
 
     /* an inverted warm start restarts from x with eta = 0: xprev far from x,
      * fixed eta = 1 (CPU states from the checkpoint) */

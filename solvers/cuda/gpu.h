@@ -81,9 +81,12 @@ void ed_gpu_accept(ed_gpu *g);
 int ed_gpu_gradient(ed_gpu *g, const double *k, int iters, const ed_cheb_params *p,
                     const double *eta, double *grad, int *ok, ed_err *err);
 
-/* Device-side copies of x, xprev, lam (the watchdog's checkpoint). */
-int ed_gpu_checkpoint_save(ed_gpu *g, ed_err *err);
-int ed_gpu_checkpoint_restore(ed_gpu *g, ed_err *err); /* error if nothing was saved */
+/* Device-side copies of x, xprev, lam in slot 0 .. ED_GPU_CHECKPOINTS - 1
+ * (the watchdog's checkpoint; L-BFGS also keeps its last accepted point).
+ * A slot's device memory is allocated at its first save. */
+#define ED_GPU_CHECKPOINTS 2
+int ed_gpu_checkpoint_save(ed_gpu *g, int slot, ed_err *err);
+int ed_gpu_checkpoint_restore(ed_gpu *g, int slot, ed_err *err); /* error if nothing was saved */
 
 /* Timings and traffic of the calls since the last reset, for the
  * benchmark: seconds in forward / adjoint kernels (CUDA events around the

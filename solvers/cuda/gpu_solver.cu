@@ -82,10 +82,10 @@ struct Base {
     void *allocs[MAX_ALLOCS];
     int nalloc = 0;
     ed_gpu_stats stats;
-    double cur_bytes = 0; // bytes of the current call
-    long launches = 0;    // kernels launched (or replayed) in total
-    int have_ck = 0;
-    std::vector<int> res_fwd, res_adj; // per-sample resets of the last calls
+    double cur_bytes = 0;                  // bytes of the current call
+    long launches = 0;                     // kernels launched (or replayed) in total
+    int have_ck[ED_GPU_CHECKPOINTS] = {0}; // slot s holds a saved state
+    std::vector<int> res_fwd, res_adj;     // per-sample resets of the last calls
     // The device numbering (see renumber()): device vertex i is the mesh's
     // vertex v_old[i], device tet t is the mesh's tet t_old[t].
     std::vector<int> v_old, t_old;
@@ -125,7 +125,9 @@ template <class T> struct Ctx : Base {
     T *fext = nullptr;
     // states (J n each): accepted, previous, trial, adjoint, adjoint's copy of x
     T *x = nullptr, *xprev = nullptr, *xt = nullptr, *lam = nullptr, *xa = nullptr;
-    T *ck_x = nullptr, *ck_xprev = nullptr, *ck_lam = nullptr;
+    // checkpoint slots (ED_GPU_CHECKPOINTS; each allocated at its first save)
+    T *ck_x[ED_GPU_CHECKPOINTS] = {}, *ck_xprev[ED_GPU_CHECKPOINTS] = {},
+      *ck_lam[ED_GPU_CHECKPOINTS] = {};
     // workspace
     T *P3 = nullptr, *P2 = nullptr, *Dinv = nullptr, *r = nullptr, *aux = nullptr;
     SampleCtl *ctl = nullptr;
@@ -668,13 +670,12 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
     // states and workspace
     size_t Jn = n * J;
     if (dalloc(c, &c.x, Jn, err) || dalloc(c, &c.xprev, Jn, err) || dalloc(c, &c.xt, Jn, err) ||
-        dalloc(c, &c.lam, Jn, err) || dalloc(c, &c.xa, Jn, err) || dalloc(c, &c.ck_x, Jn, err) ||
-        dalloc(c, &c.ck_xprev, Jn, err) || dalloc(c, &c.ck_lam, Jn, err) ||
-        dalloc(c, &c.P3, 3 * Jn, err) || dalloc(c, &c.P2, 2 * Jn, err) ||
-        dalloc(c, &c.Dinv, 3 * Jn, err) || dalloc(c, &c.r, Jn, err) || dalloc(c, &c.aux, Jn, err) ||
-        dalloc(c, &c.ctl, J, err) || dalloc(c, &c.prm, 1, err) ||
-        dalloc(c, &c.acc, (size_t)NACC * J, err) || dalloc(c, &c.eta, J, err) ||
-        dalloc(c, &c.grad, nt, err) || dalloc(c, &c.out, J, err) || dalloc(c, &c.nfallback, 1, err))
+        dalloc(c, &c.lam, Jn, err) || dalloc(c, &c.xa, Jn, err) || dalloc(c, &c.P3, 3 * Jn, err) ||
+        dalloc(c, &c.P2, 2 * Jn, err) || dalloc(c, &c.Dinv, 3 * Jn, err) ||
+        dalloc(c, &c.r, Jn, err) || dalloc(c, &c.aux, Jn, err) || dalloc(c, &c.ctl, J, err) ||
+        dalloc(c, &c.prm, 1, err) || dalloc(c, &c.acc, (size_t)NACC * J, err) ||
+        dalloc(c, &c.eta, J, err) || dalloc(c, &c.grad, nt, err) || dalloc(c, &c.out, J, err) ||
+        dalloc(c, &c.nfallback, 1, err))
         return -1;
     CK(cudaMallocHost((void **)&c.h_prm, sizeof(Params)));
     CK(cudaMallocHost((void **)&c.h_k, sizeof(T) * nt));
@@ -901,20 +902,25 @@ template <class T> static void accept(Ctx<T> &c)
     c.xt = t;
 }
 
-template <class T> static int checkpoint(Ctx<T> &c, int save, ed_err *err)
+template <class T> static int checkpoint(Ctx<T> &c, int slot, int save, ed_err *err)
 {
-    size_t b = sizeof(T) * c.n * c.J;
-    if (!save && !c.have_ck)
-        return ed_errf(err, "GPU: checkpoint restore without a saved checkpoint");
-    CK(cudaMemcpyAsync(save ? c.ck_x : c.x, save ? c.x : c.ck_x, b, cudaMemcpyDeviceToDevice,
+    if (slot < 0 || slot >= ED_GPU_CHECKPOINTS)
+        return ed_errf(err, "GPU: no checkpoint slot %d (0 to %d)", slot, ED_GPU_CHECKPOINTS - 1);
+    if (!save && !c.have_ck[slot])
+        return ed_errf(err, "GPU: checkpoint restore without a saved checkpoint in slot %d", slot);
+    size_t Jn = c.n * c.J, b = sizeof(T) * Jn;
+    if (!c.ck_x[slot] &&
+        (dalloc(c, &c.ck_x[slot], Jn, err) || dalloc(c, &c.ck_xprev[slot], Jn, err) ||
+         dalloc(c, &c.ck_lam[slot], Jn, err)))
+        return -1;
+    T *cx = c.ck_x[slot], *cp = c.ck_xprev[slot], *cl = c.ck_lam[slot];
+    CK(cudaMemcpyAsync(save ? cx : c.x, save ? c.x : cx, b, cudaMemcpyDeviceToDevice, c.st));
+    CK(cudaMemcpyAsync(save ? cp : c.xprev, save ? c.xprev : cp, b, cudaMemcpyDeviceToDevice,
                        c.st));
-    CK(cudaMemcpyAsync(save ? c.ck_xprev : c.xprev, save ? c.xprev : c.ck_xprev, b,
-                       cudaMemcpyDeviceToDevice, c.st));
-    CK(cudaMemcpyAsync(save ? c.ck_lam : c.lam, save ? c.lam : c.ck_lam, b,
-                       cudaMemcpyDeviceToDevice, c.st));
+    CK(cudaMemcpyAsync(save ? cl : c.lam, save ? c.lam : cl, b, cudaMemcpyDeviceToDevice, c.st));
     CK(cudaStreamSynchronize(c.st));
     if (save)
-        c.have_ck = 1;
+        c.have_ck[slot] = 1;
     return 0;
 }
 
@@ -1076,15 +1082,15 @@ extern "C" int ed_gpu_gradient(ed_gpu *g, const double *k, int iters, const ed_c
     return DISPATCH(g, f);
 }
 
-extern "C" int ed_gpu_checkpoint_save(ed_gpu *g, ed_err *err)
+extern "C" int ed_gpu_checkpoint_save(ed_gpu *g, int slot, ed_err *err)
 {
-    auto f = [&](auto &c) { return checkpoint(c, 1, err); };
+    auto f = [&](auto &c) { return checkpoint(c, slot, 1, err); };
     return DISPATCH(g, f);
 }
 
-extern "C" int ed_gpu_checkpoint_restore(ed_gpu *g, ed_err *err)
+extern "C" int ed_gpu_checkpoint_restore(ed_gpu *g, int slot, ed_err *err)
 {
-    auto f = [&](auto &c) { return checkpoint(c, 0, err); };
+    auto f = [&](auto &c) { return checkpoint(c, slot, 0, err); };
     return DISPATCH(g, f);
 }
 

@@ -98,15 +98,17 @@ int ed_gpu_gradient(ed_gpu *g, const double *k, int iters, const ed_cheb_params 
     return ed_errf(err, "GPU solver unavailable: %s", ED_NO_CUDA);
 }
 
-int ed_gpu_checkpoint_save(ed_gpu *g, ed_err *err)
+int ed_gpu_checkpoint_save(ed_gpu *g, int slot, ed_err *err)
 {
     (void)g;
+    (void)slot;
     return ed_errf(err, "GPU solver unavailable: %s", ED_NO_CUDA);
 }
 
-int ed_gpu_checkpoint_restore(ed_gpu *g, ed_err *err)
+int ed_gpu_checkpoint_restore(ed_gpu *g, int slot, ed_err *err)
 {
     (void)g;
+    (void)slot;
     return ed_errf(err, "GPU solver unavailable: %s", ED_NO_CUDA);
 }
 
