@@ -1,18 +1,23 @@
 #!/usr/bin/env bash
 # One call on the GPU machine (through the bundle, scripts/device_bundle.sh),
-# for the GPU issue's table:
-#   1. test_gpu (the CUDA solvers against the CPU on the small cube);
-#   2. unless LAYOUT_AGREE=0: the small-teddy CPU/GPU agreement
-#      (tests/emu_fit_gpu.sh, type2-inexact);
-#   3. edbench bench-gpu per memory layout on each problem of
-#      $LAYOUT_PROBLEMS (default "teddy cube"; datasets carried as
-#      .carry/NAME-data.tar.xz, the teddy generated here otherwise, full
-#      size with 20 samples), options $LAYOUT_ARGS (default "--outer 3"),
-#      for the skull $LAYOUT_SKULL_ARGS (2 outer iterations, 4 layouts);
-#   4. unless LAYOUT_FITS=0: on the teddy, type2-inexact fits at A = B = 256
-#      for $LAYOUT_FIT_TIME seconds (default 30) each, in the fastest layout
-#      of the table, for s/iter and time to a k error: $LAYOUT_FIT_RUNS
-#      (default "float:gd float:lbfgs"; PRECISION:gd|lbfgs).
+# for the GPU issue's table. Steps, in the order of $LAYOUT_STEPS (default
+# "test teddy agree skull fits ncu"; a call cut short by its time limit
+# still returns what the steps before wrote):
+#   test   test_gpu (the CUDA solvers against the CPU on the small cube);
+#   NAME   edbench bench-gpu per memory layout on problem NAME (teddy, cube,
+#          skull; datasets carried as .carry/NAME-data.tar.xz, the teddy
+#          generated here otherwise, full size with 20 samples), options
+#          $LAYOUT_ARGS (default "--outer 3"), for the skull
+#          $LAYOUT_SKULL_ARGS (2 outer iterations, 4 layouts);
+#   agree  the small-teddy CPU/GPU agreement (tests/emu_fit_gpu.sh,
+#          type2-inexact with gradient descent and with --lbfgs);
+#   fits   on the teddy, type2-inexact fits at A = B = 256 for
+#          $LAYOUT_FIT_TIME seconds (default 30) each, in the fastest layout
+#          of the teddy's table, for s/iter and time to a k error:
+#          $LAYOUT_FIT_RUNS (default "float:gd float:lbfgs"; PRECISION:gd|lbfgs);
+#   ncu    while the call is younger than $LAYOUT_NCU_UNTIL s (420): Nsight
+#          Compute on the teddy's float tet, gather and vertex kernels, per
+#          batched layout.
 #   bash scripts/device_layouts.sh OUTDIR
 set -u
 cd "$(dirname "$0")/.."
@@ -23,17 +28,23 @@ mkdir -p "$OUT" $W
 T0=$SECONDS
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 lscpu | grep -E 'Model name|^CPU\(s\)'
-EDBENCH_GPU_BENCH_RES=0 timeout 120 bash scripts/device_run.sh test_gpu >"$OUT/test_gpu.log" 2>&1
-echo "test_gpu: exit $?, $(tail -n 1 "$OUT/test_gpu.log"), at $((SECONDS - T0)) s"
-if [ "${LAYOUT_AGREE:-1}" = 1 ]; then
+
+step_test() {
+    EDBENCH_GPU_BENCH_RES=0 timeout 120 bash scripts/device_run.sh test_gpu >"$OUT/test_gpu.log" 2>&1
+    echo "test_gpu: exit $?, $(tail -n 1 "$OUT/test_gpu.log"), at $((SECONDS - T0)) s"
+}
+
+step_agree() {
     OMP_NUM_THREADS=8 EMU_FIT_DATA="teddy --tets 8000 --samples 4" \
-        EMU_FIT_METHODS="type2-inexact type2-inexact+lbfgs" timeout 240 bash tests/emu_fit_gpu.sh "$E" "$E" "$OUT/accept" >"$OUT/accept.log" 2>&1
+        EMU_FIT_METHODS="type2-inexact type2-inexact+lbfgs" \
+        timeout 240 bash tests/emu_fit_gpu.sh "$E" "$E" "$OUT/accept" >"$OUT/accept.log" 2>&1
     echo "agreement: exit $?, at $((SECONDS - T0)) s"
-    tail -n 6 "$OUT/accept.log"
-fi
-for p in ${LAYOUT_PROBLEMS:-teddy cube}; do
-    f=.carry/$p-data.tar.xz
-    if [ ! -f $W/$p-data/problem.json ]; then
+    tail -n 8 "$OUT/accept.log"
+}
+
+step_problem() {
+    local p=$1 f=.carry/$1-data.tar.xz args
+    if [ ! -f "$W/$p-data/problem.json" ]; then
         if [ -f "$f" ]; then
             tar -C $W -xJf "$f"
         elif [ "$p" = teddy ]; then
@@ -44,10 +55,16 @@ for p in ${LAYOUT_PROBLEMS:-teddy cube}; do
     args=${LAYOUT_ARGS:---outer 3}
     [ "$p" = skull ] && args=${LAYOUT_SKULL_ARGS:---outer 2 --layouts morton-atomic,morton-gather,morton-atomic-batch,morton-gather-batch}
     # shellcheck disable=SC2086
-    $E bench-gpu $W/$p-data -o "$OUT/$p-layouts.csv" $args 2>&1 | tee "$OUT/$p-layouts.log"
+    $E bench-gpu "$W/$p-data" -o "$OUT/$p-layouts.csv" $args 2>&1 | tee "$OUT/$p-layouts.log"
     echo "$p layouts done at $((SECONDS - T0)) s"
-done
-if [ "${LAYOUT_FITS:-1}" = 1 ] && [ -f "$OUT/teddy-layouts.csv" ]; then
+}
+
+step_fits() {
+    [ -f "$OUT/teddy-layouts.csv" ] || {
+        echo "fits: no teddy table (run the teddy step first)"
+        return
+    }
+    local run prec name envs upd
     for run in ${LAYOUT_FIT_RUNS:-float:gd float:lbfgs}; do
         prec=${run%%:*}
         upd=()
@@ -62,18 +79,30 @@ if [ "${LAYOUT_FITS:-1}" = 1 ] && [ -f "$OUT/teddy-layouts.csv" ]; then
         echo "teddy $run fit: exit $?, at $((SECONDS - T0)) s"
         cut -d, -f1-4,8,9,12-15 "$OUT/$name/iterations.csv" | sed -n '1,4p;$p'
     done
-fi
-# 5. unless LAYOUT_NCU=0, and while the call has time left: Nsight Compute
-#    on the teddy's float tet, gather and vertex kernels, per batched layout
-if [ "${LAYOUT_NCU:-1}" = 1 ] && command -v ncu >/dev/null && [ -f $W/teddy-data/problem.json ]; then
+}
+
+step_ncu() {
+    command -v ncu >/dev/null && [ -f $W/teddy-data/problem.json ] || {
+        echo "ncu: no ncu or no teddy dataset"
+        return
+    }
+    local lay
     for lay in ${LAYOUT_NCU_LAYOUTS:-morton-atomic-batch morton-gather-batch}; do
-        [ $((SECONDS - T0)) -gt ${LAYOUT_NCU_UNTIL:-420} ] && break
+        [ $((SECONDS - T0)) -gt "${LAYOUT_NCU_UNTIL:-420}" ] && break
         EDBENCH_GPU_GRAPHS=0 timeout 90 ncu --target-processes all -k 'regex:k_tet|k_gather|k_vec|k_decide' \
             --launch-skip 400 --launch-count 8 --section SpeedOfLight --section Occupancy \
             --section MemoryWorkloadAnalysis --section LaunchStats \
-            $E bench-gpu $W/teddy-data -o $W/ncu-$lay.csv --outer 1 --precision float \
-            --layouts $lay >"$OUT/ncu-$lay.txt" 2>&1
+            $E bench-gpu $W/teddy-data -o "$W/ncu-$lay.csv" --outer 1 --precision float \
+            --layouts "$lay" >"$OUT/ncu-$lay.txt" 2>&1
         echo "ncu $lay: exit $?, at $((SECONDS - T0)) s"
     done
-fi
+}
+
+for s in ${LAYOUT_STEPS:-test teddy agree skull fits ncu}; do
+    case $s in
+    test | agree | fits | ncu) "step_$s" ;;
+    teddy | cube | skull) step_problem "$s" ;;
+    *) echo "device_layouts.sh: unknown step '$s'" >&2 ;;
+    esac
+done
 echo "done at $((SECONDS - T0)) s"
