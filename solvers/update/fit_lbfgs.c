@@ -59,6 +59,31 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *k, lbfgsfloat
     return C;
 }
 
+/* The watchdog (section 5.2) at the accepted point R->k: its exact
+ * objective against the last verified one. On a decrease the point becomes
+ * the new checkpoint; otherwise watchdog_failed asks the restart loop for a
+ * long-range backtrack. Returns the exact objective (NaN if it failed). */
+static double watchdog_check(lbfgs_ctx *c, char *event, size_t len)
+{
+    ed_fit_run *R = c->R;
+    ed_fit_state *fs = &R->fs;
+    double m, Ce;
+    ed_err e;
+    if (fs_exact_objective(fs, R->k, &Ce, &m, &e) == 0 && Ce < c->misfit_wd + fit_reg(R, c->k_wd)) {
+        R->res->watchdog_passes++;
+        snprintf(event, len, "watchdog-pass");
+        fs_checkpoint_save(&c->wd, fs);
+        memcpy(c->k_wd, R->k, sizeof(double) * (size_t)fs->nt);
+        c->misfit_wd = m;
+        fit_mark_verified(R, R->k, m);
+        c->it_wd = c->it;
+        return Ce;
+    }
+    snprintf(event, len, "watchdog-backtrack");
+    c->watchdog_failed = 1;
+    return isfinite(Ce) ? Ce : NAN;
+}
+
 static int progress(void *inst, const lbfgsfloatval_t *k, const lbfgsfloatval_t *g,
                     const lbfgsfloatval_t fx, const lbfgsfloatval_t xnorm,
                     const lbfgsfloatval_t gnorm, const lbfgsfloatval_t step, int n, int kk, int ls)
@@ -80,28 +105,8 @@ static int progress(void *inst, const lbfgsfloatval_t *k, const lbfgsfloatval_t 
     if (fit_tau3_update(R, c->it, event, sizeof event))
         c->tau3_changed = 1;
     double obj_exact = o->exact ? fx : NAN;
-    if (!o->exact && c->it - c->it_wd >= o->P) {
-        double m, Ce;
-        ed_err e;
-        if (fs_exact_objective(fs, R->k, &Ce, &m, &e) == 0) {
-            obj_exact = Ce;
-            if (Ce < c->misfit_wd + fit_reg(R, c->k_wd)) {
-                R->res->watchdog_passes++;
-                snprintf(event, sizeof event, "watchdog-pass");
-                fs_checkpoint_save(&c->wd, fs);
-                memcpy(c->k_wd, R->k, sizeof(double) * (size_t)n);
-                c->misfit_wd = m;
-                fit_mark_verified(R, R->k, m);
-                c->it_wd = c->it;
-            } else {
-                snprintf(event, sizeof event, "watchdog-backtrack");
-                c->watchdog_failed = 1;
-            }
-        } else {
-            snprintf(event, sizeof event, "watchdog-backtrack");
-            c->watchdog_failed = 1;
-        }
-    }
+    if (!o->exact && c->it - c->it_wd >= o->P)
+        obj_exact = watchdog_check(c, event, sizeof event);
     int stop = fit_emit_row(R, c->it, fx, obj_exact, g, step, step, ls > 0 ? ls - 1 : 0, event);
     fs->fwd_s = fs->adj_s = 0; /* per-iteration times, as under gradient descent */
     R->res->iters = c->it;
@@ -176,6 +181,19 @@ int fit_lbfgs(ed_fit_run *R)
             break;
         }
         int progress_made = c.it > it_before;
+        if (!o->exact && !c.watchdog_failed && c.it > c.it_wd && R->have_pending) {
+            /* A line search that found no decrease under an inexact method
+             * mostly means that the inexact objective has drifted from the
+             * exact one (each trial's forward continues from the accepted
+             * state, so it keeps converging as k moves): check now instead
+             * of waiting for the period P, whose iterations can each cost
+             * a whole failed line search. */
+            char ev[32];
+            double Ce = watchdog_check(&c, ev, sizeof ev);
+            size_t l = strlen(R->pending.event);
+            snprintf(R->pending.event + l, sizeof R->pending.event - l, "%s%s", l ? ";" : "", ev);
+            R->pending.obj_exact = Ce;
+        }
         if (c.watchdog_failed || (!o->exact && !progress_made && ++stalls >= 2)) {
             if (o->exact)
                 break;
