@@ -19,6 +19,8 @@
 #                        only the runs that these groups show are fitted
 #   BENCH_VARIANTS_JOBS  fits at a time (default 1). With 2, the twins of a
 #                        pair run side by side, so both see the same load.
+#   BENCH_VARIANTS_FIT   0: fit nothing, only redo the plots and the table from
+#                        the run folders already there (default 1)
 #   BENCH_VARIANTS_OUT   output folder (default results/bench-variants; a relative
 #                        path is taken from the repository root, where the script runs)
 #
@@ -125,6 +127,7 @@ for r in "${RUNS[@]}"; do
     [[ $shown == *" ${r%%|*} "* ]] && sel+=("$r")
 done
 RUNS=("${sel[@]}")
+RUNS_TO_FIT=("${RUNS[@]}")
 
 # one fit; its exit status tells the loop below whether it wrote a summary
 run_fit() {
@@ -147,7 +150,11 @@ run_fit() {
 i=0
 failed=0
 running=0
-for r in "${RUNS[@]}"; do
+[ "${BENCH_VARIANTS_FIT:-1}" = 1 ] || {
+    step "BENCH_VARIANTS_FIT=0: no fits, the table of the runs in $OUT"
+    RUNS_TO_FIT=()
+}
+for r in "${RUNS_TO_FIT[@]}"; do
     i=$((i + 1))
     read -r -a args <<<"${r#*|}"
     if [ "$JOBS" = 1 ]; then
