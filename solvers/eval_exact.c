@@ -72,11 +72,9 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
     const ed_dataset *ds = sys->ds;
     int J = sys->nsamples, nt = sys->mesh->nt, failed = 0;
     ed_err *errs = calloc((size_t)J, sizeof(ed_err));
-    double *gk = grad ? calloc((size_t)nt * (size_t)ev->nthreads, sizeof(double)) : NULL;
     double *fwd_t = calloc((size_t)J, sizeof(double)), *adj_t = calloc((size_t)J, sizeof(double));
-    if (!errs || (grad && !gk) || !fwd_t || !adj_t) {
+    if (!errs || !fwd_t || !adj_t) {
         free(errs);
-        free(gk);
         free(fwd_t);
         free(adj_t);
         return ed_errf(err, "out of memory evaluating the objective");
@@ -132,9 +130,6 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
                 failed |= 1;
                 continue;
             }
-            /* dC/dk = -(dgrad/dk)^T lam */
-            if (grad)
-                ed_system_dgrad_dk_dot(sys, x, r, -1.0, gk + (size_t)nt * omp_get_thread_num());
             adj_t[j] = ed_now() - tb;
         }
         if (!ev->keep_factors)
@@ -161,12 +156,14 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
         for (int j = 0; j < J; j++)
             c += ev->misfit[j];
         if (grad) {
-            for (int t = 0; t < nt; t++) {
-                double s = 0;
-                for (int h = 0; h < ev->nthreads; h++)
-                    s += gk[(size_t)nt * h + t];
-                grad[t] = s;
-            }
+            /* dC/dk = -(dgrad/dk)^T lam, summed over the samples in their
+             * order (each contraction parallel over tets): the same sums
+             * whatever the thread count or the order the samples finished */
+            double tc = ed_now();
+            memset(grad, 0, sizeof(double) * (size_t)nt);
+            for (int j = 0; j < J; j++)
+                ed_system_dgrad_dk_dot(sys, ev->x[j], ev->lam[j], -1.0, grad);
+            ev->adjoint_s += ed_now() - tc;
         }
         if (sys->distributed) {
             ed_comm_sum(&c, 1);
@@ -180,7 +177,6 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
             rc = ed_errf(err, "objective is not finite (%g)", c);
     }
     free(errs);
-    free(gk);
     free(fwd_t);
     free(adj_t);
     return rc;

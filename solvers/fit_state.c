@@ -63,10 +63,10 @@ int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const 
     fs->misfit_t = ed_calloc((size_t)J, sizeof(double), err);
     fs->misfit = ed_calloc((size_t)J, sizeof(double), err);
     fs->trial_ok = ed_calloc((size_t)J, sizeof(int), err);
-    fs->gk = ed_calloc((size_t)fs->nthreads * (size_t)fs->nt, sizeof(double), err);
+    fs->adj_ok = ed_calloc((size_t)J, 1, err);
     fs->cw = ed_calloc((size_t)J, sizeof(ed_cheb_work), err);
     if (!fs->x || !fs->xprev || !fs->xt || !fs->lam || !fs->hv || !fs->eta_t || !fs->eta ||
-        !fs->misfit_t || !fs->misfit || !fs->trial_ok || !fs->gk || !fs->cw)
+        !fs->misfit_t || !fs->misfit || !fs->trial_ok || !fs->adj_ok || !fs->cw)
         goto fail;
     int need_cheb = o->forward == ED_FWD_CHEBYSHEV || o->adjoint == ED_ADJ_CHEBYSHEV;
     if (need_cheb) {
@@ -138,7 +138,7 @@ void fs_free(ed_fit_state *fs)
     free(fs->misfit_t);
     free(fs->misfit);
     free(fs->trial_ok);
-    free(fs->gk);
+    free(fs->adj_ok);
     if (fs->cw)
         for (int j = 0; j < J; j++)
             ed_cheb_work_free(&fs->cw[j]);
@@ -401,7 +401,7 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
     int J = fs->J, nt = fs->nt, bad = 0, hard = 0;
     const ed_fit_opts *o = fs->o;
     double t0 = ed_now();
-    memset(fs->gk, 0, sizeof(double) * (size_t)nt * (size_t)fs->nthreads);
+    memset(fs->adj_ok, 0, (size_t)J);
     ed_err *errs = calloc((size_t)J, sizeof(ed_err));
     if (!errs)
         return ed_errf(err, "out of memory");
@@ -448,10 +448,8 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
                 continue;
             }
         }
-        int th = omp_get_thread_num();
-        ed_system_dgrad_dk_dot(sys, x, fs->lam[j], -1.0, fs->gk + (size_t)nt * th);
+        fs->adj_ok[j] = 1;
     }
-    fs->adj_s += ed_now() - t0;
     int hrc = 0;
     if (hard) {
         for (int j = 0; j < J; j++)
@@ -466,12 +464,14 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
         hrc = ed_comm_agree(hrc, err);
     if (hrc)
         return -1;
-    for (int t = 0; t < nt; t++) {
-        double s = 0;
-        for (int h = 0; h < fs->nthreads; h++)
-            s += fs->gk[(size_t)nt * h + t];
-        g[t] = s;
-    }
+    /* dC/dk = -(dgrad/dk)^T lam, summed over the samples in their order
+     * (each contraction parallel over tets): the same sums whatever the
+     * thread count or the order in which the samples finished */
+    memset(g, 0, sizeof(double) * (size_t)nt);
+    for (int j = 0; j < J; j++)
+        if (fs->adj_ok[j])
+            ed_system_dgrad_dk_dot(fs->sys, fs->x[j], fs->lam[j], -1.0, g);
+    fs->adj_s += ed_now() - t0;
     if (fs->sys->distributed) {
         double b = bad;
         ed_comm_sum(g, nt);

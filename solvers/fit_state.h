@@ -24,13 +24,13 @@ typedef struct {
     double **hv;
     ed_cheb_params cp;
     int A, B;
-    ed_reg reg;          /* with the current tau3 */
-    int factor_fresh;    /* ex.fac holds the Hessian at the accepted x */
-    double fwd_s, adj_s; /* time spent since the last reset */
-    double *gk;          /* nthreads * nt gradient scratch */
-    ed_gpu *gpu;         /* --device gpu: states live on the device */
-    int host_x_stale;    /* the device's accepted x is newer than fs->x */
-    unsigned gpu_slots;  /* device checkpoint slots in use (bit s: slot s) */
+    ed_reg reg;            /* with the current tau3 */
+    int factor_fresh;      /* ex.fac holds the Hessian at the accepted x */
+    double fwd_s, adj_s;   /* time spent since the last reset */
+    unsigned char *adj_ok; /* per sample: its adjoint went into the gradient */
+    ed_gpu *gpu;           /* --device gpu: states live on the device */
+    int host_x_stale;      /* the device's accepted x is newer than fs->x */
+    unsigned gpu_slots;    /* device checkpoint slots in use (bit s: slot s) */
 } ed_fit_state;
 
 int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const double *k0,

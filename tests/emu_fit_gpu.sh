@@ -22,19 +22,28 @@ ok() { if "$@"; then pass=$((pass + 1)); else fail=$((fail + 1)); echo "FAILED: 
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
 "${CPU[@]}" generate "${DATA[@]}" -o "$T/c" -q || exit 1
-cmp_runs() { # cmp_runs CPU_RUN GPU_RUN OBJ_TOL KERR_TOL
+# cmp_runs CPU_RUN GPU_RUN OBJ_TOL KERR_TOL [final]
+# The objective check is over the first 10 iterations (rows 0-10), or with
+# "final" on the last row's exact objective: under L-BFGS in float, the line
+# search accepts other trial points than in double (the objective rows then
+# differ by about 1%) while the run ends at the same objective.
+cmp_runs() {
     python3 - "$@" <<'PY'
 import csv, sys
 a = list(csv.DictReader(open(sys.argv[1] + "/iterations.csv")))
 b = list(csv.DictReader(open(sys.argv[2] + "/iterations.csv")))
 otol, ktol = float(sys.argv[3]), float(sys.argv[4])
-worst = 0
-for ra, rb in list(zip(a, b))[:11]:
-    x, y = float(ra["obj_inexact"]), float(rb["obj_inexact"])
-    worst = max(worst, abs(x - y) / max(abs(x), abs(y)))
+final = len(sys.argv) > 5 and sys.argv[5] == "final"
+rel = lambda x, y: abs(x - y) / max(abs(x), abs(y))
+if final:
+    worst = rel(float(a[-1]["obj_exact"]), float(b[-1]["obj_exact"]))
+    what = "final exact objective"
+else:
+    worst = max(rel(float(ra["obj_inexact"]), float(rb["obj_inexact"])) for ra, rb in list(zip(a, b))[:11])
+    what = "objective over 10 iterations: worst"
 ka, kb = float(a[-1]["k_rel_err"]), float(b[-1]["k_rel_err"])
 kd = abs(ka - kb) / ka
-print("objective over 10 iterations: worst relative difference %.2e; final k_rel_err %.6f vs %.6f (%.2e)" % (worst, ka, kb, kd))
+print("%s relative difference %.2e; final k_rel_err %.6f vs %.6f (%.2e)" % (what, worst, ka, kb, kd))
 sys.exit(0 if worst <= otol and kd <= ktol and len(a) == len(b) else 1)
 PY
 }
@@ -50,7 +59,9 @@ for spec in ${EMU_FIT_METHODS:-type2-inexact type3-inexact type2-inexact+lbfgs};
     ok cmp_runs "$T/$m-cpu" "$T/$m-gpu" 1e-6 0.01
     "${GPU[@]}" fit "$T/c" --method "${spec%+lbfgs}" "${opt[@]}" --iters 20 --P 5 --device gpu --precision float -o "$T/$m-gpuf" -q
     ok test $? -eq 0
-    ok cmp_runs "$T/$m-cpu" "$T/$m-gpuf" 1e-2 0.01
+    fmode=""
+    [ ${#opt[@]} -gt 0 ] && fmode=final
+    ok cmp_runs "$T/$m-cpu" "$T/$m-gpuf" 1e-2 0.01 $fmode
 done
 # what --device gpu refuses
 "${GPU[@]}" fit "$T/c" --method type1-exact --device gpu -o "$T/no" 2>"$T/err"

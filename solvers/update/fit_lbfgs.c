@@ -67,7 +67,7 @@ static double watchdog_check(lbfgs_ctx *c, char *event, size_t len)
 {
     ed_fit_run *R = c->R;
     ed_fit_state *fs = &R->fs;
-    double m, Ce;
+    double m = NAN, Ce = NAN;
     ed_err e;
     if (fs_exact_objective(fs, R->k, &Ce, &m, &e) == 0 && Ce < c->misfit_wd + fit_reg(R, c->k_wd)) {
         R->res->watchdog_passes++;
