@@ -405,6 +405,15 @@ void ed_system_dgrad_dk_dot(const ed_system *sys, const double *x, const double 
     }
 }
 
+void ed_system_dgrad_dk_sum(const ed_system *sys, int J, double *const *x, double *const *lam,
+                            const unsigned char *use, double *g)
+{
+    memset(g, 0, sizeof(double) * (size_t)sys->mesh->nt);
+    for (int j = 0; j < J; j++)
+        if (!use || use[j])
+            ed_system_dgrad_dk_dot(sys, x[j], lam[j], -1.0, g);
+}
+
 double ed_system_rel_residual(const ed_system *sys, int j, const double *grad)
 {
     double s = 0;

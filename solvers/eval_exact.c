@@ -156,13 +156,9 @@ int ed_eval_exact_run(ed_eval_exact *ev, const double *k, double *C, double *gra
         for (int j = 0; j < J; j++)
             c += ev->misfit[j];
         if (grad) {
-            /* dC/dk = -(dgrad/dk)^T lam, summed over the samples in their
-             * order (each contraction parallel over tets): the same sums
-             * whatever the thread count or the order the samples finished */
+            /* after the parallel solves, so that the sum does not depend on them */
             double tc = ed_now();
-            memset(grad, 0, sizeof(double) * (size_t)nt);
-            for (int j = 0; j < J; j++)
-                ed_system_dgrad_dk_dot(sys, ev->x[j], ev->lam[j], -1.0, grad);
+            ed_system_dgrad_dk_sum(sys, J, ev->x, ev->lam, NULL, grad);
             ev->adjoint_s += ed_now() - tc;
         }
         if (sys->distributed) {

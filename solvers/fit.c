@@ -176,6 +176,14 @@ void fit_estimate_gamma(ed_fit_run *R, double s, double ratio, double floor_k)
     fs->fwd_s = fs->adj_s = 0;
 }
 
+void fit_pending_event(ed_fit_run *R, const char *event)
+{
+    if (!R->have_pending)
+        return;
+    size_t l = strlen(R->pending.event);
+    snprintf(R->pending.event + l, sizeof R->pending.event - l, "%s%s", l ? ";" : "", event);
+}
+
 void fit_mark_verified(ed_fit_run *R, const double *k, double m)
 {
     memcpy(R->k_best, k, sizeof(double) * (size_t)R->fs.nt);
@@ -243,10 +251,8 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
          * end worse than its last verified point: return that point */
         memcpy(k, R.k_best, sizeof(double) * (size_t)nt);
         ok = fs_exact_objective(&R.fs, k, &Cend, NULL, &e2) == 0;
+        fit_pending_event(&R, "restored-checkpoint");
         if (R.have_pending) {
-            size_t l = strlen(R.pending.event);
-            snprintf(R.pending.event + l, sizeof R.pending.event - l, "%srestored-checkpoint",
-                     l ? ";" : "");
             R.pending.k_rel_err = fs_k_rel_err(&R.fs, k);
             R.pending.obj_inexact = NAN;
         }
@@ -255,11 +261,9 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     }
     if (ok) {
         res->obj_exact_final = Cend;
-        if (R.have_pending) {
+        if (R.have_pending)
             R.pending.obj_exact = Cend;
-            size_t l = strlen(R.pending.event);
-            snprintf(R.pending.event + l, sizeof R.pending.event - l, "%send", l ? ";" : "");
-        }
+        fit_pending_event(&R, "end");
     } else {
         res->obj_exact_final = NAN;
         ed_log(1, "fit: the final exact solve failed: %s", e2.msg);

@@ -26,6 +26,9 @@ typedef struct {
 /* Records k as the last verified point with exact misfit m. */
 void fit_mark_verified(ed_fit_run *R, const double *k, double m);
 
+/* Appends an event to the queued row (';'-separated), if there is one. */
+void fit_pending_event(ed_fit_run *R, const char *event);
+
 /* Queues a row (iteration it) and writes the previous one. Returns nonzero
  * when the caller asked to stop. */
 int fit_emit_row(ed_fit_run *R, int it, double obj_inexact, double obj_exact, const double *g,

@@ -464,13 +464,8 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
         hrc = ed_comm_agree(hrc, err);
     if (hrc)
         return -1;
-    /* dC/dk = -(dgrad/dk)^T lam, summed over the samples in their order
-     * (each contraction parallel over tets): the same sums whatever the
-     * thread count or the order in which the samples finished */
-    memset(g, 0, sizeof(double) * (size_t)nt);
-    for (int j = 0; j < J; j++)
-        if (fs->adj_ok[j])
-            ed_system_dgrad_dk_dot(fs->sys, fs->x[j], fs->lam[j], -1.0, g);
+    /* after the parallel solves, so that the sum does not depend on them */
+    ed_system_dgrad_dk_sum(fs->sys, J, fs->x, fs->lam, fs->adj_ok, g);
     fs->adj_s += ed_now() - t0;
     if (fs->sys->distributed) {
         double b = bad;

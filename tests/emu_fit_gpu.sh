@@ -48,19 +48,21 @@ sys.exit(0 if worst <= otol and kd <= ktol and len(a) == len(b) else 1)
 PY
 }
 for spec in ${EMU_FIT_METHODS:-type2-inexact type3-inexact type2-inexact+lbfgs}; do
-    m=${spec%+lbfgs}
-    opt=()
-    [ "$m" != "$spec" ] && opt=(--lbfgs)
-    m=${spec/+/-}
-    "${CPU[@]}" fit "$T/c" --method "${spec%+lbfgs}" "${opt[@]}" --iters 20 --P 5 -o "$T/$m-cpu" -q
+    method=${spec%+lbfgs}
+    m=${spec/+/-} # run name
+    args=(--method "$method" --iters 20 --P 5)
+    fmode=""
+    if [ "$method" != "$spec" ]; then
+        args+=(--lbfgs)
+        fmode=final
+    fi
+    "${CPU[@]}" fit "$T/c" "${args[@]}" -o "$T/$m-cpu" -q
     ok test $? -eq 0
-    "${GPU[@]}" fit "$T/c" --method "${spec%+lbfgs}" "${opt[@]}" --iters 20 --P 5 --device gpu -o "$T/$m-gpu" -q
+    "${GPU[@]}" fit "$T/c" "${args[@]}" --device gpu -o "$T/$m-gpu" -q
     ok test $? -eq 0
     ok cmp_runs "$T/$m-cpu" "$T/$m-gpu" 1e-6 0.01
-    "${GPU[@]}" fit "$T/c" --method "${spec%+lbfgs}" "${opt[@]}" --iters 20 --P 5 --device gpu --precision float -o "$T/$m-gpuf" -q
+    "${GPU[@]}" fit "$T/c" "${args[@]}" --device gpu --precision float -o "$T/$m-gpuf" -q
     ok test $? -eq 0
-    fmode=""
-    [ ${#opt[@]} -gt 0 ] && fmode=final
     ok cmp_runs "$T/$m-cpu" "$T/$m-gpuf" 1e-2 0.01 $fmode
 done
 # what --device gpu refuses

@@ -67,9 +67,10 @@ static double watchdog_check(lbfgs_ctx *c, char *event, size_t len)
 {
     ed_fit_run *R = c->R;
     ed_fit_state *fs = &R->fs;
-    double m = NAN, Ce = NAN;
+    double m, Ce;
     ed_err e;
-    if (fs_exact_objective(fs, R->k, &Ce, &m, &e) == 0 && Ce < c->misfit_wd + fit_reg(R, c->k_wd)) {
+    int ok = fs_exact_objective(fs, R->k, &Ce, &m, &e) == 0;
+    if (ok && Ce < c->misfit_wd + fit_reg(R, c->k_wd)) {
         R->res->watchdog_passes++;
         snprintf(event, len, "watchdog-pass");
         fs_checkpoint_save(&c->wd, fs);
@@ -81,7 +82,7 @@ static double watchdog_check(lbfgs_ctx *c, char *event, size_t len)
     }
     snprintf(event, len, "watchdog-backtrack");
     c->watchdog_failed = 1;
-    return isfinite(Ce) ? Ce : NAN;
+    return ok ? Ce : NAN;
 }
 
 static int progress(void *inst, const lbfgsfloatval_t *k, const lbfgsfloatval_t *g,
@@ -189,10 +190,8 @@ int fit_lbfgs(ed_fit_run *R)
              * of waiting for the period P, whose iterations can each cost
              * a whole failed line search. */
             char ev[32];
-            double Ce = watchdog_check(&c, ev, sizeof ev);
-            size_t l = strlen(R->pending.event);
-            snprintf(R->pending.event + l, sizeof R->pending.event - l, "%s%s", l ? ";" : "", ev);
-            R->pending.obj_exact = Ce;
+            R->pending.obj_exact = watchdog_check(&c, ev, sizeof ev);
+            fit_pending_event(R, ev);
         }
         if (c.watchdog_failed || (!o->exact && !progress_made && ++stalls >= 2)) {
             if (o->exact)
@@ -227,11 +226,9 @@ int fit_lbfgs(ed_fit_run *R)
                "  L-BFGS stopped with status %d at iteration %d: restarting from the current "
                "point",
                st, c.it);
-        if (R->have_pending) {
-            size_t l = strlen(R->pending.event);
-            snprintf(R->pending.event + l, sizeof R->pending.event - l, "%slbfgs-restart(%d)",
-                     l ? ";" : "", st);
-        }
+        char ev[32];
+        snprintf(ev, sizeof ev, "lbfgs-restart(%d)", st);
+        fit_pending_event(R, ev);
     }
 done:
     lbfgs_free(kv);
