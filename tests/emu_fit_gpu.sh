@@ -50,7 +50,10 @@ PY
 for spec in ${EMU_FIT_METHODS:-type2-inexact type3-inexact type2-inexact+lbfgs}; do
     method=${spec%+lbfgs}
     m=${spec/+/-} # run name
-    args=(--method "$method" --iters 20 --P 5)
+    # the same thread count for both: reductions over tets are summed per
+    # thread, and L-BFGS turns a last-bit difference into 1e-6 within two
+    # iterations, so runs at different thread counts are not comparable
+    args=(--method "$method" --iters 20 --P 5 --threads 2)
     fmode=""
     if [ "$method" != "$spec" ]; then
         args+=(--lbfgs)
