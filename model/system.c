@@ -386,6 +386,47 @@ void ed_system_hvp(const ed_system *sys, int j, const double *k, const double *x
             out[3 * s->spring_v[q] + i] += s->stiffness[q] * v[3 * s->spring_v[q] + i];
 }
 
+void ed_system_diag_blocks(const ed_system *sys, int j, const double *k, const double *x, double *D)
+{
+    const ed_mesh *m = sys->mesh;
+    const ed_material *mat = &sys->ds->mat;
+    const ed_sample *s = &sys->ds->samples[j];
+    /* per tet the four corner blocks, then each vertex's sum by increasing
+     * t (as the serial loop adds them), so that D does not depend on the
+     * thread count */
+    scratch_buf *sb = scratch_take(sys, 36 * (size_t)m->nt);
+    double *contrib = sb ? sb->buf : NULL;
+    memset(D, 0, sizeof(double) * 9 * (size_t)m->nv);
+#pragma omp parallel for schedule(static) if (contrib)
+    for (int t = 0; t < m->nt; t++) {
+        double xs[12], Dt[36], c[3];
+        gather(m, t, x, xs);
+        ed_coef(mat, k[t], c);
+        ed_k_hessian_diag_blocks(c, m->Bm + 9 * t, m->vol[t], xs, 0,
+                                 contrib ? contrib + 36 * (size_t)t : Dt);
+        if (!contrib)
+            for (int a = 0; a < 4; a++)
+                for (int e = 0; e < 9; e++)
+                    D[9 * m->tet[4 * t + a] + e] += Dt[9 * a + e];
+    }
+    if (contrib) {
+        const int *ptr = sys->vt_ptr, *idx = sys->vt_idx;
+#pragma omp parallel for schedule(static)
+        for (int v = 0; v < m->nv; v++) {
+            double *B = D + 9 * (size_t)v;
+            for (int p = ptr[v]; p < ptr[v + 1]; p++) {
+                const double *c = contrib + 9 * (size_t)idx[p];
+                for (int e = 0; e < 9; e++)
+                    B[e] += c[e];
+            }
+        }
+        scratch_give(sys, sb);
+    }
+    for (int q = 0; q < s->nspring; q++)
+        for (int i = 0; i < 3; i++)
+            D[9 * s->spring_v[q] + 4 * i] += s->stiffness[q];
+}
+
 void ed_system_dgrad_dk_dot(const ed_system *sys, const double *x, const double *lam, double w,
                             double *gk)
 {

@@ -59,6 +59,11 @@ double ed_system_energy(const ed_system *sys, int j, const double *k, const doub
 void ed_system_hessian(const ed_system *sys, int j, const double *k, const double *x, int project,
                        double *vals);
 
+/* D (9 per vertex, overwritten): the 3x3 diagonal blocks of sample j's
+ * Hessian at x, springs included (the block-Jacobi preconditioner's). */
+void ed_system_diag_blocks(const ed_system *sys, int j, const double *k, const double *x,
+                           double *D);
+
 /* out = H v (matrix-free). */
 void ed_system_hvp(const ed_system *sys, int j, const double *k, const double *x, const double *v,
                    double *out);

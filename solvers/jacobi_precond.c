@@ -35,28 +35,7 @@ static int invert_spd3(double *A)
 int ed_jacobi_blocks(const ed_system *sys, int j, const double *k, const double *x, double *Dinv)
 {
     const ed_mesh *m = sys->mesh;
-    const ed_material *mat = &sys->ds->mat;
-    const ed_sample *s = &sys->ds->samples[j];
-    memset(Dinv, 0, sizeof(double) * 9 * (size_t)m->nv);
-#pragma omp parallel for schedule(static)
-    for (int t = 0; t < m->nt; t++) {
-        double xs[12], D[36], c[3];
-        for (int a = 0; a < 4; a++)
-            for (int i = 0; i < 3; i++)
-                xs[3 * a + i] = x[3 * m->tet[4 * t + a] + i];
-        ed_coef(mat, k[t], c);
-        ed_k_hessian_diag_blocks(c, m->Bm + 9 * t, m->vol[t], xs, 0, D);
-        for (int a = 0; a < 4; a++) {
-            double *B = Dinv + 9 * m->tet[4 * t + a];
-            for (int e = 0; e < 9; e++) {
-#pragma omp atomic
-                B[e] += D[9 * a + e];
-            }
-        }
-    }
-    for (int q = 0; q < s->nspring; q++)
-        for (int i = 0; i < 3; i++)
-            Dinv[9 * s->spring_v[q] + 4 * i] += s->stiffness[q];
+    ed_system_diag_blocks(sys, j, k, x, Dinv);
     int bad = 0;
     for (int v = 0; v < m->nv; v++) {
         double *B = Dinv + 9 * v, save[9];

@@ -97,5 +97,23 @@ ok refuse --method type1-exact --frobnicate
 ok refuse --method type1-exact --eta 2
 ok refuse --method type1-exact --dual-step maybe
 ok refuse --method type1-exact --forward magic
+# the thread count changes no number of a fit: every non-timing column of
+# iterations.csv is the same at 1 and 2 threads (sums over tets are added
+# per vertex in tet order), for L-BFGS (which would amplify a last-bit
+# difference) and for an exact Chebyshev method
+for spec in "type2-inexact --lbfgs" "type2-exact"; do
+    read -r -a a <<<"$spec"
+    for th in 1 2; do
+        "$ED" fit "$T/c4" --method "${a[@]}" --iters 12 --P 4 --threads $th -o "$T/th$th" --force -q
+    done
+    ok python3 - "$T/th1" "$T/th2" <<'PY'
+import csv, sys
+a, b = (list(csv.DictReader(open(d + "/iterations.csv"))) for d in sys.argv[1:3])
+skip = {"time_s", "forward_s", "adjoint_s"}
+bad = [(r["iter"], c) for r, q in zip(a, b) for c in r if c not in skip and r[c] != q[c]]
+print("threads 1 vs 2: %d rows, %d differing values %s" % (len(a), len(bad), bad[:3]))
+sys.exit(0 if len(a) == len(b) == 13 and not bad else 1)
+PY
+done
 echo "$pass passed, $fail failed"
 [ $fail -eq 0 ]
