@@ -10,6 +10,7 @@
 #include "effects.h"
 #include "fit.h"
 #include "fit_effects.h"
+#include "fsutil.h"
 #include "gpu.h"
 #include "log.h"
 #include "marker_split.h"
@@ -39,7 +40,8 @@ static void help(void)
         "  --target C          stop once the exact objective is <= C\n"
         "  --threads T         OpenMP threads (default: all cores)\n"
         "  --device cpu|gpu    where the Chebyshev inner solves run (default cpu); gpu:\n"
-        "                      type2-inexact, type3-inexact, with gradient descent or --lbfgs\n"
+        "                      type2-* and type3-*, with gradient descent or --lbfgs\n"
+        "                      (the exact ones in double only)\n"
         "  --precision double|float\n"
         "                      GPU arithmetic (default double; float keeps double sums)\n"
         "  --step0 S           first step length (default: largest change 10%% of k)\n"
@@ -340,7 +342,12 @@ int cmd_fit(int argc, char **argv)
 out:
     if (rc && ed_comm_rank() == 0)
         fprintf(stderr, "edbench: fit: %s\n", err.msg);
+    int opened = rf.csv != NULL;
     ed_run_close(&rf);
+    /* a fit refused or failed before its first row leaves no run behind
+     * (one that fails later keeps its whole rows) */
+    if (rc && opened && rf.rows == 0)
+        ed_rm_rf(out);
     ed_marker_split_free(ho, ds.nsamples);
     for (int f = 0; f < nfx; f++)
         ed_effect_free(&fx[f]);
