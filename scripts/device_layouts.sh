@@ -1,16 +1,19 @@
 #!/usr/bin/env bash
 # One call on the GPU machine (through the bundle, scripts/device_bundle.sh),
 # for the GPU issue's table. Steps, in the order of $LAYOUT_STEPS (default
-# "test teddy agree skull fits ncu"; a call cut short by its time limit
+# "test teddy agree exact skull fits ncu"; a call cut short by its time limit
 # still returns what the steps before wrote):
 #   test   test_gpu (the CUDA solvers against the CPU on the small cube);
 #   NAME   edbench bench-gpu per memory layout on problem NAME (teddy, cube,
 #          skull; datasets carried as .carry/NAME-data.tar.xz, the teddy
-#          generated here otherwise, full size with 20 samples), options
+#          (full size, 20 samples) and the cube (162K tets, 3 samples)
+#          generated here otherwise), options
 #          $LAYOUT_ARGS (default "--outer 3"), for the skull
 #          $LAYOUT_SKULL_ARGS (2 outer iterations, 4 layouts);
 #   agree  the small-teddy CPU/GPU agreement (tests/emu_fit_gpu.sh,
 #          type2-inexact with gradient descent and with --lbfgs);
+#   exact  the same for type2-exact and type3-exact (solves to the
+#          Chebyshev tolerance on the device) on the small cube;
 #   fits   on the teddy, type2-inexact fits at A = B = 256 for
 #          $LAYOUT_FIT_TIME seconds (default 30) each, in the fastest layout
 #          of the teddy's table, for s/iter and time to a k error:
@@ -42,6 +45,13 @@ step_agree() {
     tail -n 8 "$OUT/accept.log"
 }
 
+step_exact() {
+    OMP_NUM_THREADS=8 EMU_FIT_METHODS="type2-exact type3-exact" \
+        timeout 150 bash tests/emu_fit_gpu.sh "$E" "$E" "$OUT/exact" >"$OUT/exact.log" 2>&1
+    echo "exact agreement: exit $?, at $((SECONDS - T0)) s"
+    tail -n 6 "$OUT/exact.log"
+}
+
 step_problem() {
     local p=$1 f=.carry/$1-data.tar.xz args
     if [ ! -f "$W/$p-data/problem.json" ]; then
@@ -49,6 +59,8 @@ step_problem() {
             tar -C $W -xJf "$f"
         elif [ "$p" = teddy ]; then
             $E generate teddy --samples 20 -o $W/teddy-data --force -q
+        elif [ "$p" = cube ]; then
+            $E generate cube --samples 3 -o $W/cube-data --force -q
         fi
     fi
     echo "$p dataset ready at $((SECONDS - T0)) s"
@@ -98,9 +110,9 @@ step_ncu() {
     done
 }
 
-for s in ${LAYOUT_STEPS:-test teddy agree skull fits ncu}; do
+for s in ${LAYOUT_STEPS:-test teddy agree exact skull fits ncu}; do
     case $s in
-    test | agree | fits | ncu) "step_$s" ;;
+    test | agree | exact | fits | ncu) "step_$s" ;;
     teddy | cube | skull) step_problem "$s" ;;
     *) echo "device_layouts.sh: unknown step '$s'" >&2 ;;
     esac

@@ -97,12 +97,20 @@ int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const 
         memcpy(fs->xprev[j], sys->mesh->X, sizeof(double) * (size_t)n);
     }
     if (o->device_gpu) {
-        if (o->forward != ED_FWD_CHEBYSHEV || o->exact || o->update == ED_UPD_SQP) {
-            ed_errf(err, "--device gpu runs the inexact Chebyshev forward (type2-inexact, "
-                         "type3-inexact) with gradient descent or --lbfgs");
+        if (o->forward != ED_FWD_CHEBYSHEV || o->update == ED_UPD_SQP) {
+            ed_errf(err, "--device gpu runs the Chebyshev forward (type2-*, type3-*) with "
+                         "gradient descent or --lbfgs");
             goto fail;
         }
-        if (ed_gpu_create(&fs->gpu, sys, o->gpu_float, err))
+        if (o->exact && o->gpu_float) {
+            ed_errf(err,
+                    "--device gpu with an exact method needs --precision double: float "
+                    "states cannot reach the Chebyshev tolerance %g",
+                    o->cheb_tol);
+            goto fail;
+        }
+        if (ed_gpu_create(&fs->gpu, sys, o->gpu_float, err) ||
+            (o->exact && ed_gpu_set_tolerance(fs->gpu, o->cheb_tol, err)))
             goto fail;
     }
     return 0;
@@ -238,14 +246,40 @@ static void log_trial(const ed_fit_state *fs)
     free(resets);
 }
 
+/* An exact (tolerance-stopped) GPU solve: log the samples that hit the cap,
+ * as forward_one and the CPU adjoint do. */
+static void log_inner_gpu(const ed_fit_state *fs, int adjoint)
+{
+    if (!fs->o->exact)
+        return;
+    int *it = malloc(sizeof(int) * (size_t)fs->J);
+    double *rr = malloc(sizeof(double) * (size_t)fs->J);
+    if (it && rr) {
+        ed_gpu_get_inner(fs->gpu, adjoint, it, NULL, rr);
+        for (int j = 0; j < fs->J; j++) {
+            ed_log(3, "  sample %d: Chebyshev %s (gpu): %d iterations, residual %.6g", j,
+                   adjoint ? "adjoint" : "forward", it[j], rr[j]);
+            if (rr[j] > fs->o->cheb_tol)
+                ed_log(2,
+                       "sample %d: exact Chebyshev %s (gpu) stopped at residual %.3g after %d "
+                       "iterations",
+                       j, adjoint ? "adjoint" : "forward", rr[j], it[j]);
+        }
+    }
+    free(it);
+    free(rr);
+}
+
 static int fs_forward_trial_gpu(ed_fit_state *fs, const double *k, double *C, ed_err *err)
 {
     double t0 = ed_now();
-    if (ed_gpu_forward_trial(fs->gpu, k, fs->A, &fs->cp, fs->o->eta_opt, fs->o->eta, fs->o->eta0,
+    int iters = fs->o->exact ? fs->o->cheb_max : fs->A;
+    if (ed_gpu_forward_trial(fs->gpu, k, iters, &fs->cp, fs->o->eta_opt, fs->o->eta, fs->o->eta0,
                              fs->misfit_t, fs->eta_t, fs->trial_ok, err))
         return -1;
     fs->fwd_s += ed_now() - t0;
     log_trial(fs);
+    log_inner_gpu(fs, 0);
     double c[2] = {0, 0};
     for (int j = 0; j < fs->J; j++) {
         if (!fs->trial_ok[j] || !isfinite(fs->misfit_t[j]))
@@ -371,11 +405,13 @@ static int fs_gradient_gpu(ed_fit_state *fs, const double *k, double *g, ed_err 
         return ed_errf(err, "out of memory");
     for (int j = 0; j < fs->J; j++)
         eta[j] = fs->o->eta_opt ? fs->eta[j] : fs->o->eta;
-    int rc = ed_gpu_gradient(fs->gpu, k, fs->B, &fs->cp, eta, g, fs->trial_ok, err);
+    int iters = fs->o->exact ? fs->o->cheb_max : fs->B;
+    int rc = ed_gpu_gradient(fs->gpu, k, iters, &fs->cp, eta, g, fs->trial_ok, err);
     free(eta);
     fs->adj_s += ed_now() - t0;
     if (rc)
         return -1;
+    log_inner_gpu(fs, 1);
     double bad = 0;
     for (int j = 0; j < fs->J; j++)
         bad += !fs->trial_ok[j];

@@ -1,15 +1,21 @@
 #!/usr/bin/env bash
 # fit --device gpu against the CPU, with the CUDA source run on the host
-# (edbench_emu): type2-inexact, type3-inexact and type2-inexact with --lbfgs
+# (edbench_emu): type2-inexact, type3-inexact, type2-inexact with --lbfgs
 # (two device checkpoints: L-BFGS's last accepted point and the watchdog's)
-# agree with the CPU run in
+# and the exact type2-exact and type3-exact (inner solves to the Chebyshev
+# tolerance on the device) agree with the CPU run in
 # the objective to 1e-6 relative over the first 10 iterations (double), and
-# the final k_rel_err agrees within 1% (double and float).
+# the final k_rel_err agrees within 1% (double and float). The exact methods
+# run in double only (float is refused with a message, and leaves no run),
+# and their objective check is 1e-5: near convergence, their inner solves'
+# residual test and energy safeguard are decided by rounding, and the GPU
+# sums in another order than the CPU (cube res 4, type2-exact: 2.2e-6 over
+# rows 0-10 in the host emulation, 1.4e-6 on an H100).
 # On a machine with a GPU the same script runs the CUDA build; CPU and GPU
 # may be commands ("bash scripts/device_run.sh edbench"), and
 # EMU_FIT_DATA sets the dataset (default "cube --res 4"), EMU_FIT_METHODS
-# the methods (default "type2-inexact type3-inexact type2-inexact+lbfgs";
-# NAME+lbfgs adds --lbfgs).
+# the methods (default "type2-inexact type3-inexact type2-inexact+lbfgs
+# type2-exact type3-exact"; NAME+lbfgs adds --lbfgs).
 #   tests/emu_fit_gpu.sh CPU-EDBENCH GPU-EDBENCH [LOGDIR]
 set -u
 read -r -a CPU <<<"$1"
@@ -47,12 +53,12 @@ print("%s relative difference %.2e; final k_rel_err %.6f vs %.6f (%.2e)" % (what
 sys.exit(0 if worst <= otol and kd <= ktol and len(a) == len(b) else 1)
 PY
 }
-for spec in ${EMU_FIT_METHODS:-type2-inexact type3-inexact type2-inexact+lbfgs}; do
+for spec in ${EMU_FIT_METHODS:-type2-inexact type3-inexact type2-inexact+lbfgs type2-exact type3-exact}; do
     method=${spec%+lbfgs}
     m=${spec/+/-} # run name
-    # the same thread count for both: reductions over tets are summed per
-    # thread, and L-BFGS turns a last-bit difference into 1e-6 within two
-    # iterations, so runs at different thread counts are not comparable
+    # the same thread count for both (a fit does not depend on it, but
+    # L-BFGS turns any last-bit difference into 1e-6 within two iterations,
+    # so the test does not rely on that)
     args=(--method "$method" --iters 20 --P 5 --threads 2)
     fmode=""
     if [ "$method" != "$spec" ]; then
@@ -63,7 +69,17 @@ for spec in ${EMU_FIT_METHODS:-type2-inexact type3-inexact type2-inexact+lbfgs};
     ok test $? -eq 0
     "${GPU[@]}" fit "$T/c" "${args[@]}" --device gpu -o "$T/$m-gpu" -q
     ok test $? -eq 0
-    ok cmp_runs "$T/$m-cpu" "$T/$m-gpu" 1e-6 0.01
+    otol=1e-6
+    [ "${method%-exact}" != "$method" ] && otol=1e-5
+    ok cmp_runs "$T/$m-cpu" "$T/$m-gpu" $otol 0.01
+    if [ "${method%-exact}" != "$method" ]; then
+        "${GPU[@]}" fit "$T/c" "${args[@]}" --device gpu --precision float -o "$T/no-$m" \
+            2>"$T/err"
+        ok test $? -ne 0
+        ok grep -q "needs --precision double" "$T/err"
+        ok test ! -e "$T/no-$m"
+        continue
+    fi
     "${GPU[@]}" fit "$T/c" "${args[@]}" --device gpu --precision float -o "$T/$m-gpuf" -q
     ok test $? -eq 0
     ok cmp_runs "$T/$m-cpu" "$T/$m-gpuf" 1e-2 0.01 $fmode

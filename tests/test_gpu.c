@@ -127,10 +127,11 @@ static void cpu_free(cpu_ref *c)
     free(c->gr);
 }
 
-/* fs_forward_trial for the Chebyshev forward */
-static void cpu_trial(cpu_ref *c, const double *k, int iters, const ed_cheb_params *cp, int eta_opt,
-                      double eta_fixed, double eta0, double *misfit, double *eta_used, int *ok,
-                      int *resets)
+/* fs_forward_trial for the Chebyshev forward; tol > 0: the exact methods'
+ * solve to a relative residual, iters its cap (its_out: iterations run) */
+static void cpu_trial_tol(cpu_ref *c, const double *k, int iters, double tol,
+                          const ed_cheb_params *cp, int eta_opt, double eta_fixed, double eta0,
+                          double *misfit, double *eta_used, int *ok, int *resets, int *its_out)
 {
     const ed_system *sys = c->sys;
     for (int j = 0; j < c->J; j++) {
@@ -147,17 +148,26 @@ static void cpu_trial(cpu_ref *c, const double *k, int iters, const ed_cheb_para
             xt[i] = c->x[j][i] + eta * (c->x[j][i] - c->xprev[j][i]);
         ed_forward_stats st;
         ed_err err;
-        int rc = forward_chebyshev(sys, j, k, xt, iters, 0, cp, &c->cw[j], &st, &err);
-        if (rc && eta > 0) {
+        int rc = forward_chebyshev(sys, j, k, xt, iters, tol, cp, &c->cw[j], &st, &err);
+        if (rc < 0 && eta > 0) {
             memcpy(xt, c->x[j], sizeof(double) * (size_t)c->n);
             eta = 0;
-            rc = forward_chebyshev(sys, j, k, xt, iters, 0, cp, &c->cw[j], &st, &err);
+            rc = forward_chebyshev(sys, j, k, xt, iters, tol, cp, &c->cw[j], &st, &err);
         }
         eta_used[j] = eta;
-        ok[j] = rc == 0;
+        ok[j] = rc >= 0;
         resets[j] = st.line_search_cuts;
+        if (its_out)
+            its_out[j] = st.iters;
         misfit[j] = ed_misfit(&sys->ds->samples[j], sys->mesh->nv, xt, NULL);
     }
+}
+
+static void cpu_trial(cpu_ref *c, const double *k, int iters, const ed_cheb_params *cp, int eta_opt,
+                      double eta_fixed, double eta0, double *misfit, double *eta_used, int *ok,
+                      int *resets)
+{
+    cpu_trial_tol(c, k, iters, 0, cp, eta_opt, eta_fixed, eta0, misfit, eta_used, ok, resets, NULL);
 }
 
 static void cpu_accept(cpu_ref *c)
@@ -168,9 +178,11 @@ static void cpu_accept(cpu_ref *c)
     c->xt = t;
 }
 
-/* fs_gradient for the Chebyshev adjoint, elastic part */
-static void cpu_gradient(cpu_ref *c, const double *k, int iters, const ed_cheb_params *cp,
-                         const double *eta, double *grad, int *ok, int *resets)
+/* fs_gradient for the Chebyshev adjoint, elastic part (tol, its_out: as
+ * for cpu_trial_tol) */
+static void cpu_gradient_tol(cpu_ref *c, const double *k, int iters, double tol,
+                             const ed_cheb_params *cp, const double *eta, double *grad, int *ok,
+                             int *resets, int *its_out)
 {
     const ed_system *sys = c->sys;
     memset(grad, 0, sizeof(double) * (size_t)sys->mesh->nt);
@@ -181,14 +193,22 @@ static void cpu_gradient(cpu_ref *c, const double *k, int iters, const ed_cheb_p
             c->lam[j][i] *= eta[j];
         ed_adjoint_stats ast;
         ed_err err;
-        int rc = adjoint_chebyshev(sys, j, k, c->x[j], r, c->lam[j], iters, 0, cp, &c->cw[j], c->hv,
-                                   &ast, &err);
+        int rc = adjoint_chebyshev(sys, j, k, c->x[j], r, c->lam[j], iters, tol, cp, &c->cw[j],
+                                   c->hv, &ast, &err);
         ok[j] = rc >= 0;
         resets[j] = ast.resets;
+        if (its_out)
+            its_out[j] = ast.iters;
         if (rc >= 0)
             ed_system_dgrad_dk_dot(sys, c->x[j], c->lam[j], -1.0, grad);
     }
     free(r);
+}
+
+static void cpu_gradient(cpu_ref *c, const double *k, int iters, const ed_cheb_params *cp,
+                         const double *eta, double *grad, int *ok, int *resets)
+{
+    cpu_gradient_tol(c, k, iters, 0, cp, eta, grad, ok, resets, NULL);
 }
 
 typedef struct {
@@ -357,6 +377,102 @@ static void compare(const ed_system *sys, ed_gpu *g, const tolerances *tol, cons
     cpu_free(&c);
 }
 
+/* The exact methods' solves on the device (ed_gpu_set_tolerance), double
+ * only: each sample stops at the CPU's iteration, and the states it
+ * returns meet the tolerance by the CPU's own residual. */
+static void compare_tol(const ed_system *sys, ed_gpu *g, const double *k1, const double *k2,
+                        const ed_cheb_params *cp, const char *name)
+{
+    const int J = sys->nsamples, n = sys->n, nt = sys->mesh->nt, cap = 20000;
+    const double tol = 1e-7;
+    cpu_ref c;
+    cpu_init(&c, sys);
+    ed_err err = {{0}};
+    double mis_c[16], mis_g[16], eta_c[16], eta_g[16], rr_g[16];
+    int ok_c[16], ok_g[16], rs_c[16], it_c[16], it_g[16];
+    double *gr_c = malloc(sizeof(double) * nt), *gr_g = malloc(sizeof(double) * nt);
+    double *f = malloc(sizeof(double) * n), *r = malloc(sizeof(double) * n);
+    double **xg = rows(J, n), **lg = rows(J, n);
+    CHECK(ed_gpu_set_tolerance(g, tol, &err) == 0, "%s: set tolerance: %s", name, err.msg);
+    CHECK(ed_gpu_upload_states(g, c.x, c.xprev, c.lam, &err) == 0, "upload: %s", err.msg);
+    const double *ks[2] = {k1, k2};
+    for (int s = 0; s < 2; s++) {
+        /* forward: eta 0 from the rest shape, then eq. 14's eta */
+        cpu_trial_tol(&c, ks[s], cap, tol, cp, s, 0, 0.9, mis_c, eta_c, ok_c, rs_c, it_c);
+        CHECK(ed_gpu_forward_trial(g, ks[s], cap, cp, s, 0, 0.9, mis_g, eta_g, ok_g, &err) == 0,
+              "%s tol trial %d: %s", name, s, err.msg);
+        ed_gpu_get_inner(g, 0, it_g, NULL, rr_g);
+        cpu_accept(&c);
+        ed_gpu_accept(g);
+        CHECK(ed_gpu_download_x(g, xg, &err) == 0, "download: %s", err.msg);
+        double dx = rel_rows(xg, c.x, c.x, J, n, sys->mesh->X);
+        printf("%s tol %g trial %d: |x_gpu - x_cpu| / |u| = %.2e; iterations (gpu/cpu)", name, tol,
+               s, dx);
+        for (int j = 0; j < J; j++)
+            printf(" %d/%d", it_g[j], it_c[j]);
+        printf("\n");
+        CHECK(dx <= 1e-9, "%s tol trial %d state: %.3g", name, s, dx);
+        for (int j = 0; j < J; j++) {
+            ed_system_energy(sys, j, ks[s], xg[j], f);
+            double rel = ed_system_rel_residual(sys, j, f);
+            CHECK(it_g[j] == it_c[j] && it_g[j] > 0 && it_g[j] < cap,
+                  "%s tol trial %d sample %d: %d iterations on the GPU, %d on the CPU", name, s, j,
+                  it_g[j], it_c[j]);
+            CHECK(ok_g[j] && ok_c[j] && rr_g[j] <= tol && rel <= tol * (1 + 1e-6),
+                  "%s tol trial %d sample %d: residual %.3g (GPU's), %.3g (CPU's, of the GPU "
+                  "state) > %g",
+                  name, s, j, rr_g[j], rel, tol);
+            CHECK_CLOSE(mis_g[j], mis_c[j], 1e-9, "tol trial misfit");
+        }
+        /* adjoint at the accepted states, warm start eta */
+        cpu_gradient_tol(&c, ks[s], cap, tol, cp, eta_c, gr_c, ok_c, rs_c, it_c);
+        CHECK(ed_gpu_gradient(g, ks[s], cap, cp, eta_c, gr_g, ok_g, &err) == 0,
+              "%s tol gradient %d: %s", name, s, err.msg);
+        ed_gpu_get_inner(g, 1, it_g, NULL, rr_g);
+        CHECK(ed_gpu_download_lam(g, lg, &err) == 0, "download lam: %s", err.msg);
+        double dg = rel_vec(gr_g, gr_c, nt), dl = rel_rows(lg, c.lam, c.lam, J, n, NULL);
+        printf("%s tol %g gradient %d: |g_gpu - g_cpu| / |g| = %.2e, |lam_gpu - lam_cpu| / |lam| "
+               "= %.2e; iterations (gpu/cpu)",
+               name, tol, s, dg, dl);
+        for (int j = 0; j < J; j++)
+            printf(" %d/%d", it_g[j], it_c[j]);
+        printf("\n");
+        CHECK(dg <= 1e-8 && dl <= 1e-8, "%s tol gradient %d: %.3g, lam %.3g", name, s, dg, dl);
+        for (int j = 0; j < J; j++) {
+            /* the residual |r - H lam| / |r| of the GPU's lam, by the CPU */
+            ed_misfit(&sys->ds->samples[j], sys->mesh->nv, c.x[j], r);
+            ed_system_hvp(sys, j, ks[s], c.x[j], lg[j], f);
+            double rr = 0, rn = 0;
+            for (int i = 0; i < n; i++) {
+                rr += (r[i] - f[i]) * (r[i] - f[i]);
+                rn += r[i] * r[i];
+            }
+            double rel = sqrt(rr / rn);
+            CHECK(it_g[j] == it_c[j] && it_g[j] > 0 && it_g[j] < cap,
+                  "%s tol adjoint %d sample %d: %d iterations on the GPU, %d on the CPU", name, s,
+                  j, it_g[j], it_c[j]);
+            CHECK(ok_g[j] && rr_g[j] <= tol && rel <= tol * (1 + 1e-6),
+                  "%s tol adjoint %d sample %d: residual %.3g (GPU's), %.3g (CPU's) > %g", name, s,
+                  j, rr_g[j], rel, tol);
+        }
+    }
+    /* back to a fixed count: exactly `iters` iterations per sample */
+    CHECK(ed_gpu_set_tolerance(g, 0, &err) == 0, "set tolerance 0: %s", err.msg);
+    CHECK(ed_gpu_forward_trial(g, k1, 37, cp, 1, 0, 0.9, mis_g, eta_g, ok_g, &err) == 0,
+          "trial without tolerance: %s", err.msg);
+    ed_gpu_get_inner(g, 0, it_g, NULL, rr_g);
+    for (int j = 0; j < J; j++)
+        CHECK(it_g[j] == 37, "%s: without a tolerance sample %d runs 37 iterations (%d)", name, j,
+              it_g[j]);
+    free_rows(xg, J);
+    free_rows(lg, J);
+    free(gr_c);
+    free(gr_g);
+    free(f);
+    free(r);
+    cpu_free(&c);
+}
+
 /* Full outer iterations (trial + accept + gradient) at A = B = 256, for
  * the achieved bandwidth; information only. */
 static void bench(int res, const char *peak_name, double peak)
@@ -498,6 +614,11 @@ int main(void)
                    variant == 2 ? "plain launches" : "graphs",
                    variant >= 3 ? ", samples batched per tet block" : "");
             compare(&sys, g, prec ? &tf : &td, k1, k2, k3, &cp, A, B);
+            if (prec == 0)
+                compare_tol(&sys, g, k1, k2, &cp, "double");
+            else
+                CHECK(ed_gpu_set_tolerance(g, 1e-7, &err) != 0 && strstr(err.msg, "double") != NULL,
+                      "float refuses a residual tolerance with a clear message (%s)", err.msg);
             ed_gpu_stats st;
             ed_gpu_get_stats(g, &st, 0);
             printf("stats: forward %.3f ms, %.3g GB -> %.1f GB/s; adjoint %.3f ms, %.3g GB -> %.1f "

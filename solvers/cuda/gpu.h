@@ -81,6 +81,21 @@ void ed_gpu_accept(ed_gpu *g);
 int ed_gpu_gradient(ed_gpu *g, const double *k, int iters, const ed_cheb_params *p,
                     const double *eta, double *grad, int *ok, ed_err *err);
 
+/* Inner solves to a tolerance (the exact Type-II and Type-III methods):
+ * with tol > 0, each sample's forward (adjoint) stops as soon as its
+ * accepted iterate has |grad E| <= tol |f_ext| (|H lam - r| <= tol |r|),
+ * tested before every step as forward_chebyshev.c / adjoint_chebyshev.c
+ * do, and the `iters` of ed_gpu_forward_trial / ed_gpu_gradient becomes
+ * the cap. The host polls once per block of iterations whether a sample
+ * still runs. tol = 0 (the default): exactly `iters` iterations.
+ * Double precision only (error in float). */
+int ed_gpu_set_tolerance(ed_gpu *g, double tol, ed_err *err);
+
+/* Per sample, of the last forward trial (adjoint = 0) or adjoint
+ * (adjoint = 1): iterations run, safeguard resets and the relative
+ * residual at the returned iterate (J values each, any may be NULL). */
+void ed_gpu_get_inner(const ed_gpu *g, int adjoint, int *iters, int *resets, double *rel_res);
+
 /* Device-side copies of x, xprev, lam in slot 0 .. ED_GPU_CHECKPOINTS - 1
  * (the watchdog's checkpoint; L-BFGS also keeps its last accepted point).
  * A slot's device memory is allocated at its first save. */

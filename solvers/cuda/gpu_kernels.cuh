@@ -81,6 +81,7 @@ struct SampleCtl {
     double alpha; // current Jacobi damping (shrinks by 0.7 at each reset)
     double omega; // Chebyshev weight of the next step
     double eta;   // warm-start factor of this call
+    double bn;    // the residual's scale: |f_ext| (forward), |r| (adjoint)
     int accel;    // steps since the acceleration (re)started, counting the next one
     int resets;   // safeguard resets (CPU: line_search_cuts / resets)
     int iters;    // iterations run
@@ -99,6 +100,7 @@ struct Params {
     double tol_rel;     // ED_CHEB_RISE_TOL: a rise by more than tol_rel |E| is a rise (CPU)
     double tol_noise;   // float adjoint: also tolerate tol_noise * Eabs
     double eta_fixed, eta0;
+    double tol;       // > 0: a sample stops once |g| <= tol * bn (exact methods); 0: fixed count
     int delay, limit; // Chebyshev delay; stop after `limit` resets (50 + iters/4)
     int eta_opt;
     int pad;
@@ -106,7 +108,7 @@ struct Params {
 
 // What the host reads back per sample.
 struct SampleOut {
-    double misfit, eta;
+    double misfit, eta, rel_res; // rel_res = |g| / bn at the returned iterate
     int ok, resets, iters, pad;
 };
 
@@ -717,6 +719,26 @@ __global__ void __launch_bounds__(TPB)
     block_add(s, 0.0, &acc[j * NACC + idx], nullptr);
 }
 
+// Inside the inner loop with a tolerance: acc[j][A_RES2] += |g|^2 at the
+// new iterate, for the samples that are not done (k_decide reads it).
+template <class T>
+__global__ void __launch_bounds__(TPB) k_res2(SampleCtl *ctl, VRef<T> gr, double *acc, int nv)
+{
+    int j = blockIdx.y;
+    const SampleCtl *c = ctl + j;
+    if (c->done)
+        return;
+    size_t n = 3 * (size_t)nv;
+    int v = blockIdx.x * blockDim.x + threadIdx.x;
+    double s = 0;
+    if (v < nv) {
+        const T *a = at(gr, c, j, n) + 3 * (size_t)v;
+        for (int i = 0; i < 3; i++)
+            s += (double)a[i] * (double)a[i];
+    }
+    block_add(s, 0.0, &acc[j * NACC + A_RES2], nullptr);
+}
+
 // out = a - b, acc[j][idx] += |out|^2 (d = x - x_prev of eq. 14).
 template <class T>
 __global__ void __launch_bounds__(TPB)
@@ -901,7 +923,8 @@ __global__ void k_eta(SampleCtl *ctl, const Params *p, const double *acc, int J)
 //   sample that is ok.
 // phase 2 (adjoint, at the warm start): start the iteration (samples with
 //   r = 0 stay done).
-__global__ void k_start(SampleCtl *ctl, const Params *p, int J, int phase)
+__global__ void k_start(SampleCtl *ctl, const Params *p, double *acc, const double *fnorm, int J,
+                        int phase)
 {
     int j = blockIdx.x * blockDim.x + threadIdx.x;
     if (j >= J)
@@ -941,14 +964,27 @@ __global__ void k_start(SampleCtl *ctl, const Params *p, int J, int phase)
         c->done = c->zero;
         begin_iter(c, p);
     }
+    if (phase > 0) {
+        if (phase == 1)
+            c->bn = fnorm[j];
+        // with a tolerance, a start that meets it runs no iteration (the
+        // CPU's test before each step); acc[A_RES2] holds |g|^2 at the start
+        // and is cleared for the loop's own sums
+        double *res2 = acc + j * NACC + A_RES2;
+        if (p->tol > 0 && !c->done && sqrt(*res2) / c->bn <= p->tol)
+            c->done = 1;
+        *res2 = 0;
+    }
     c->En = c->Eabs = 0;
     c->bad = 0;
 }
 
 // The safeguard of forward_chebyshev.c / adjoint_chebyshev.c, per sample:
 // if !(E_new <= E + ED_CHEB_RISE_TOL |E|) undo the step, restart the acceleration and
-// alpha *= 0.7 (stop after 50 + iters/4 resets); else accept it.
-__global__ void k_decide(SampleCtl *ctl, const Params *p, int J)
+// alpha *= 0.7 (stop after 50 + iters/4 resets); else accept it, and with a
+// tolerance stop once the accepted iterate's |g| / bn <= tol (k_res2 summed
+// |g|^2 into acc[A_RES2]).
+__global__ void k_decide(SampleCtl *ctl, const Params *p, double *acc, int J)
 {
     int j = blockIdx.x * blockDim.x + threadIdx.x;
     if (j >= J)
@@ -978,7 +1014,11 @@ __global__ void k_decide(SampleCtl *ctl, const Params *p, int J)
         c->slot[S_GC] = c->slot[S_GN];
         c->slot[S_GN] = gc;
         c->E = En;
+        if (p->tol > 0 && sqrt(acc[j * NACC + A_RES2]) / c->bn <= p->tol)
+            c->done = 1;
     }
+    if (p->tol > 0)
+        acc[j * NACC + A_RES2] = 0;
     next_omega(c, p);
     c->En = c->Eabs = 0;
     c->bad = 0;
@@ -994,6 +1034,7 @@ __global__ void k_adj_begin(SampleCtl *ctl, const double *acc, const double *eta
     c->zero = acc[j * NACC + A_RN2] == 0;
     c->done = c->zero;
     c->eta = eta[j];
+    c->bn = sqrt(acc[j * NACC + A_RN2]);
 }
 
 // End of a call: ok and the outputs.
@@ -1015,10 +1056,23 @@ __global__ void k_finish(SampleCtl *ctl, const double *acc, SampleOut *out, int 
     c->ok = ok;
     out[j].misfit = mis;
     out[j].eta = c->eta;
+    out[j].rel_res = c->bn > 0 ? sqrt(a[A_RES2]) / c->bn : 0.0;
     out[j].ok = ok;
     out[j].resets = c->resets;
     out[j].iters = c->iters;
     out[j].pad = 0;
+}
+
+// With a tolerance: the number of samples still iterating, into *n (the
+// host stops launching blocks of iterations at 0).
+__global__ void k_active(const SampleCtl *ctl, int J, int *n)
+{
+    if (blockIdx.x != 0 || threadIdx.x != 0)
+        return;
+    int a = 0;
+    for (int j = 0; j < J; j++)
+        a += !ctl[j].done;
+    *n = a;
 }
 
 } // namespace edg

@@ -77,6 +77,7 @@ struct Base {
     size_t n = 0; // 3 nv
     int nspr = 0, max_spr = 0, nmk = 0, max_mk = 0;
     int gather = 0, graphs = 1, batch = 0;
+    double tol = 0; // > 0: inner solves stop at this relative residual (ed_gpu_set_tolerance)
     cudaStream_t st = nullptr;
     cudaEvent_t e0 = nullptr, e1 = nullptr;
     void *allocs[MAX_ALLOCS];
@@ -86,6 +87,8 @@ struct Base {
     long launches = 0;                     // kernels launched (or replayed) in total
     int have_ck[ED_GPU_CHECKPOINTS] = {0}; // slot s holds a saved state
     std::vector<int> res_fwd, res_adj;     // per-sample resets of the last calls
+    std::vector<int> it_fwd, it_adj;       // per-sample iterations of the last calls
+    std::vector<double> rr_fwd, rr_adj;    // per-sample relative residuals at their end
     // The device numbering (see renumber()): device vertex i is the mesh's
     // vertex v_old[i], device tet t is the mesh's tet t_old[t].
     std::vector<int> v_old, t_old;
@@ -135,11 +138,14 @@ template <class T> struct Ctx : Base {
     double *acc = nullptr, *eta = nullptr, *grad = nullptr;
     SampleOut *out = nullptr;
     int *nfallback = nullptr;
+    double *fnorm = nullptr; // |f_ext| per sample (ed_system's fext_norm)
+    int *nact = nullptr;     // with a tolerance: samples still iterating (k_active)
     // pinned host staging
     Params *h_prm = nullptr;
     T *h_k = nullptr;
     double *h_eta = nullptr, *h_grad = nullptr;
     SampleOut *h_out = nullptr;
+    int *h_nact = nullptr;
     // CUDA graphs of GRAPH_BLOCK iterations: [0] forward, [1] adjoint
     cudaGraphExec_t gexec[2] = {nullptr, nullptr};
     long g_launches[2] = {0, 0};
@@ -162,6 +168,8 @@ template <class T> struct Ctx : Base {
             cudaFreeHost(h_grad);
         if (h_out)
             cudaFreeHost(h_out);
+        if (h_nact)
+            cudaFreeHost(h_nact);
         if (e0)
             cudaEventDestroy(e0);
         if (e1)
@@ -343,8 +351,11 @@ template <class T> static int iteration(Ctx<T> &c, int mode, ed_err *err)
                err, c.ctl, xc, xp, gcur, (const T *)c.Dinv, xn, gnew, b, nv) ||
         tet_pass(c, mode, vfixed(c.xa, 1, 0), xn, gnew, err))
         return -1;
+    if (c.tol > 0 && launch(c, k_res2<T>, dim3(nblk(nv, TPB), J), TPB,
+                            (double)J * nv * 3 * sizeof(T), err, c.ctl, gnew, c.acc, nv))
+        return -1;
     return launch(c, k_decide, dim3(nblk(J, TPB_S)), TPB_S, (double)J * 2 * sizeof(SampleCtl), err,
-                  c.ctl, (const Params *)c.prm, J);
+                  c.ctl, (const Params *)c.prm, c.acc, J);
 }
 
 // Captures GRAPH_BLOCK iterations into c.gexec[mode], once: every kernel
@@ -381,22 +392,44 @@ template <class T> static int capture(Ctx<T> &c, int mode, ed_err *err)
     return 0;
 }
 
+// With a tolerance: 1 while some sample still iterates (a sync per call).
+template <class T> static int any_active(Ctx<T> &c, int *active, ed_err *err)
+{
+    if (launch(c, k_active, dim3(1), 1, 0, err, (const SampleCtl *)c.ctl, c.J, c.nact))
+        return -1;
+    CK(cudaMemcpyAsync(c.h_nact, c.nact, sizeof(int), cudaMemcpyDeviceToHost, c.st));
+    CK(cudaStreamSynchronize(c.st));
+    *active = *c.h_nact > 0;
+    return 0;
+}
+
 // Runs `iters` iterations of the inner loop (mode 0 forward, 1 adjoint).
+// With a tolerance, `iters` is the cap: after every block of GRAPH_BLOCK
+// iterations the host asks whether a sample still iterates (samples that
+// are done skip the kernels, so a block past a sample's stop leaves it as
+// it is).
 template <class T> static int run_iterations(Ctx<T> &c, int mode, int iters, ed_err *err)
 {
-    int done = 0;
+    int done = 0, active = 1;
+    if (c.tol > 0 && any_active(c, &active, err))
+        return -1;
     if (c.graphs && iters >= GRAPH_BLOCK) {
         if (!c.gexec[mode] && capture(c, mode, err))
             return -1;
-        for (; c.gexec[mode] && done + GRAPH_BLOCK <= iters; done += GRAPH_BLOCK) {
+        for (; active && c.gexec[mode] && done + GRAPH_BLOCK <= iters; done += GRAPH_BLOCK) {
             CK(cudaGraphLaunch(c.gexec[mode], c.st));
             c.launches += c.g_launches[mode];
             c.cur_bytes += c.g_bytes[mode];
+            if (c.tol > 0 && any_active(c, &active, err))
+                return -1;
         }
     }
-    for (; done < iters; done++)
+    for (; active && done < iters; done++) {
         if (iteration(c, mode, err))
             return -1;
+        if (c.tol > 0 && (done + 1) % GRAPH_BLOCK == 0 && any_active(c, &active, err))
+            return -1;
+    }
     return 0;
 }
 
@@ -462,6 +495,7 @@ static int upload_params(Ctx<T> &c, const ed_cheb_params *p, int iters, double t
     h->eta_opt = eta_opt;
     h->eta_fixed = eta_fixed;
     h->eta0 = eta0;
+    h->tol = c.tol;
     CK(cudaMemcpyAsync(c.prm, h, sizeof *h, cudaMemcpyHostToDevice, c.st));
     return 0;
 }
@@ -675,13 +709,15 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
         dalloc(c, &c.r, Jn, err) || dalloc(c, &c.aux, Jn, err) || dalloc(c, &c.ctl, J, err) ||
         dalloc(c, &c.prm, 1, err) || dalloc(c, &c.acc, (size_t)NACC * J, err) ||
         dalloc(c, &c.eta, J, err) || dalloc(c, &c.grad, nt, err) || dalloc(c, &c.out, J, err) ||
-        dalloc(c, &c.nfallback, 1, err))
+        dalloc(c, &c.nfallback, 1, err) || dalloc(c, &c.fnorm, J, err) ||
+        dalloc(c, &c.nact, 1, err) || upload(c.fnorm, sys->fext_norm, J, err))
         return -1;
     CK(cudaMallocHost((void **)&c.h_prm, sizeof(Params)));
     CK(cudaMallocHost((void **)&c.h_k, sizeof(T) * nt));
     CK(cudaMallocHost((void **)&c.h_eta, sizeof(double) * J));
     CK(cudaMallocHost((void **)&c.h_grad, sizeof(double) * nt));
     CK(cudaMallocHost((void **)&c.h_out, sizeof(SampleOut) * J));
+    CK(cudaMallocHost((void **)&c.h_nact, sizeof(int)));
     CK(cudaMemset(c.ctl, 0, sizeof(SampleCtl) * J));
     CK(cudaMemset(c.lam, 0, sizeof(T) * Jn));
     CK(cudaMemset(c.P3, 0, sizeof(T) * 3 * Jn));
@@ -699,6 +735,10 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
     CK(cudaDeviceSynchronize());
     c.res_fwd.assign(J, 0);
     c.res_adj.assign(J, 0);
+    c.it_fwd.assign(J, 0);
+    c.it_adj.assign(J, 0);
+    c.rr_fwd.assign(J, 0);
+    c.rr_adj.assign(J, 0);
     memset(&c.stats, 0, sizeof c.stats);
     return 0;
 }
@@ -748,6 +788,8 @@ template <class T> static int finish_call(Ctx<T> &c, int fwd, ed_err *err)
     long resets = 0;
     for (int j = 0; j < c.J; j++) {
         (fwd ? c.res_fwd : c.res_adj)[j] = c.h_out[j].resets;
+        (fwd ? c.it_fwd : c.it_adj)[j] = c.h_out[j].iters;
+        (fwd ? c.rr_fwd : c.rr_adj)[j] = c.h_out[j].rel_res;
         resets += c.h_out[j].resets;
     }
     if (fwd) {
@@ -800,10 +842,14 @@ static int forward_trial(Ctx<T> &c, const double *k, int iters, const ed_cheb_pa
     // warm start, its energy; restart from x where it is inverted
     if (launch(c, k_warm<T>, gv, TPB, (double)J * nv * 9 * S, err, c.ctl, X, XP, P3_0, nv, 0) ||
         evaluate(c, 0, X, P3_0, P2_0, (const T *)c.fext, err) ||
-        launch(c, k_start, gs, TPB_S, 0, err, c.ctl, (const Params *)c.prm, J, 0) ||
+        launch(c, k_start, gs, TPB_S, 0, err, c.ctl, (const Params *)c.prm, c.acc,
+               (const double *)c.fnorm, J, 0) ||
         launch(c, k_warm<T>, gv, TPB, 0, err, c.ctl, X, XP, P3_0, nv, 1) ||
         evaluate(c, 0, X, P3_0, P2_0, (const T *)c.fext, err) ||
-        launch(c, k_start, gs, TPB_S, 0, err, c.ctl, (const Params *)c.prm, J, 1))
+        (c.tol > 0 && launch(c, k_dot<T>, gv, TPB, (double)J * nv * 3 * S, err, c.ctl, P2_0, P2_0,
+                             c.acc, (int)A_RES2, nv)) ||
+        launch(c, k_start, gs, TPB_S, 0, err, c.ctl, (const Params *)c.prm, c.acc,
+               (const double *)c.fnorm, J, 1))
         return -1;
     // D^-1 at the start, then the iterations
     if (jacobi_blocks(c, vslot(c.P3, 3, S_XC), err) || run_iterations(c, 0, iters, err))
@@ -871,7 +917,10 @@ static int gradient(Ctx<T> &c, const double *k, int iters, const ed_cheb_params 
     // warm start eta lam, its quadratic, D^-1, the iterations
     if (launch(c, k_warm<T>, gv, TPB, (double)J * nv * 6 * S, err, c.ctl, L, L, P3_0, nv, 2) ||
         evaluate(c, 1, XA, P3_0, P2_0, (const T *)c.r, err) ||
-        launch(c, k_start, gs, TPB_S, 0, err, c.ctl, (const Params *)c.prm, J, 2) ||
+        (c.tol > 0 && launch(c, k_dot<T>, gv, TPB, (double)J * nv * 3 * S, err, c.ctl, P2_0, P2_0,
+                             c.acc, (int)A_RES2, nv)) ||
+        launch(c, k_start, gs, TPB_S, 0, err, c.ctl, (const Params *)c.prm, c.acc,
+               (const double *)c.fnorm, J, 2) ||
         jacobi_blocks(c, XA, err) || run_iterations(c, 1, iters, err))
         return -1;
     // lam out of the pool, residual check, gradient contraction
@@ -1102,6 +1151,42 @@ extern "C" void ed_gpu_get_stats(const ed_gpu *g, ed_gpu_stats *s, int reset)
     if (reset) {
         memset(&b->stats, 0, sizeof b->stats);
         b->launches = 0;
+    }
+}
+
+extern "C" int ed_gpu_set_tolerance(ed_gpu *g, double tol, ed_err *err)
+{
+    Base *b = g->b;
+    if (!(tol >= 0) || !isfinite(tol))
+        return ed_errf(err, "GPU: tolerance %g (>= 0 expected)", tol);
+    if (tol > 0 && b->use_float)
+        return ed_errf(err,
+                       "GPU: a residual tolerance (exact methods) needs --precision double; "
+                       "float states cannot reach a relative residual of %g",
+                       tol);
+    if (tol != b->tol) {
+        b->tol = tol;
+        // the captured iteration gains (or loses) the residual kernel
+        auto f = [&](auto &c) {
+            drop_graphs(c);
+            return 0;
+        };
+        (void)DISPATCH(g, f);
+    }
+    return 0;
+}
+
+extern "C" void ed_gpu_get_inner(const ed_gpu *g, int adjoint, int *iters, int *resets,
+                                 double *rel_res)
+{
+    const Base *b = g->b;
+    for (int j = 0; j < b->J; j++) {
+        if (iters)
+            iters[j] = adjoint ? b->it_adj[j] : b->it_fwd[j];
+        if (resets)
+            resets[j] = adjoint ? b->res_adj[j] : b->res_fwd[j];
+        if (rel_res)
+            rel_res[j] = adjoint ? b->rr_adj[j] : b->rr_fwd[j];
     }
 }
 

@@ -135,3 +135,19 @@ int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, ed_err *err)
     (void)batch;
     return ed_errf(err, "GPU solver unavailable: %s", ED_NO_CUDA);
 }
+
+int ed_gpu_set_tolerance(ed_gpu *g, double tol, ed_err *err)
+{
+    (void)g;
+    (void)tol;
+    return ed_errf(err, "GPU solver unavailable: %s", ED_NO_CUDA);
+}
+
+void ed_gpu_get_inner(const ed_gpu *g, int adjoint, int *iters, int *resets, double *rel_res)
+{
+    (void)g;
+    (void)adjoint;
+    (void)iters;
+    (void)resets;
+    (void)rel_res;
+}
