@@ -47,6 +47,11 @@ static void help(void)
         "  --step0 S           first step length (default: largest change 10%% of k)\n"
         "  --newton-tol T      exact Newton tolerance (default 1e-10)\n"
         "  --cheb-tol T        exact Chebyshev tolerance (default 1e-7)\n"
+        "  --exact-solver newton|chebyshev\n"
+        "                      the exact evaluations (x(0), the watchdog's, gamma's, the\n"
+        "                      final objective): Newton to --newton-tol on the CPU (default),\n"
+        "                      or Chebyshev to --cheb-tol on the fit's device (type2-*,\n"
+        "                      type3-*; on the GPU in double)\n"
         "  --rho R             Chebyshev spectral radius (default: estimated)\n"
         "  --tau3-start F      tau3 continuation: start at F * tau3 (default 1: off)\n"
         "  --tau3-every N      ... and divide by 10 every N iterations (default 50)\n"
@@ -81,7 +86,7 @@ int cmd_fit(int argc, char **argv)
     const char *dir = NULL, *out = NULL, *mname = NULL, *fwd = NULL, *adj = NULL, *upd = NULL;
     const char *eta = NULL, *dual = NULL, *gamma = NULL, *kfile = NULL;
     int lbfgs = 0, force = 0;
-    const char *device = NULL, *precision = NULL;
+    const char *device = NULL, *precision = NULL, *exact_solver = NULL;
     int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1;
     double dual_ratio = -1, time_limit = -1, target = -1, step0 = -1, ntol = -1, ctol = -1;
     double rho = -1, tau3_start = -1;
@@ -139,7 +144,8 @@ int cmd_fit(int argc, char **argv)
                 ed_die("fit: %s", e.msg);
             continue;
         }
-        if (ed_arg_str(&a, "--device", &device) || ed_arg_str(&a, "--precision", &precision))
+        if (ed_arg_str(&a, "--device", &device) || ed_arg_str(&a, "--precision", &precision) ||
+            ed_arg_str(&a, "--exact-solver", &exact_solver))
             continue;
         if (ed_arg_set(&a, "--lbfgs", &lbfgs))
             continue;
@@ -229,6 +235,10 @@ int cmd_fit(int argc, char **argv)
         o.gpu_float = 1;
     else if (precision && strcmp(precision, "double") != 0)
         ed_die("fit: --precision expects double or float, got '%s'", precision);
+    if (exact_solver && strcmp(exact_solver, "chebyshev") == 0)
+        o.exact_chebyshev = 1;
+    else if (exact_solver && strcmp(exact_solver, "newton") != 0)
+        ed_die("fit: --exact-solver expects newton or chebyshev, got '%s'", exact_solver);
     if (o.device_gpu) {
         char gname[128], why[256];
         double peak;

@@ -207,6 +207,8 @@ int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method
     json_object_set_new(op, "threads", json_integer(o->threads));
     json_object_set_new(op, "newton_tol", json_real(o->newton_tol));
     json_object_set_new(op, "cheb_tol", json_real(o->cheb_tol));
+    json_object_set_new(op, "exact_solver",
+                        json_string(o->exact_chebyshev ? "chebyshev" : "newton"));
     json_object_set_new(op, "rho", o->rho > 0 ? json_real(o->rho) : json_string("auto"));
     json_object_set_new(
         op, "tau",

@@ -34,12 +34,15 @@ typedef struct {
     double time_limit; /* seconds, 0: none */
     double target;     /* stop when the exact objective is <= target (0: off) */
     int threads;
-    double newton_tol; /* exact Newton, also the watchdog's exact solve */
-    double cheb_tol;   /* exact Chebyshev forward/adjoint tolerance */
-    int cheb_max;      /* iteration cap of an exact Chebyshev solve */
-    double rho;        /* Chebyshev spectral radius, 0: estimate */
-    double tau3_start; /* tau3 continuation: start at tau3 * tau3_start ... */
-    int tau3_every;    /* ... and divide by 10 every tau3_every iterations */
+    double newton_tol;   /* exact Newton, also the watchdog's exact solve */
+    double cheb_tol;     /* exact Chebyshev forward/adjoint tolerance */
+    int cheb_max;        /* iteration cap of an exact Chebyshev solve */
+    int exact_chebyshev; /* the exact evaluations (x(0), a(0), the watchdog's, gamma's and
+                            the final objective) by Chebyshev to cheb_tol, on the fit's
+                            device, instead of Newton to newton_tol on the CPU */
+    double rho;          /* Chebyshev spectral radius, 0: estimate */
+    double tau3_start;   /* tau3 continuation: start at tau3 * tau3_start ... */
+    int tau3_every;      /* ... and divide by 10 every tau3_every iterations */
     int lbfgs_m;
     unsigned long seed;
     int device_gpu;  /* Chebyshev inner solves on the GPU (solvers/cuda/gpu.h) */

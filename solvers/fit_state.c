@@ -113,6 +113,16 @@ int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const 
             (o->exact && ed_gpu_set_tolerance(fs->gpu, o->cheb_tol, err)))
             goto fail;
     }
+    if (o->exact_chebyshev) {
+        if (o->forward != ED_FWD_CHEBYSHEV) {
+            ed_errf(err, "--exact-solver chebyshev needs a Chebyshev forward (type2-*, type3-*)");
+            goto fail;
+        }
+        /* in double whatever the fit's precision: float cannot reach cheb_tol */
+        if (o->device_gpu && (ed_gpu_create(&fs->gpu_ex, sys, 0, err) ||
+                              ed_gpu_set_tolerance(fs->gpu_ex, o->cheb_tol, err)))
+            goto fail;
+    }
     return 0;
 fail:
     fs_free(fs);
@@ -154,11 +164,151 @@ void fs_free(ed_fit_state *fs)
     ed_eval_exact_free(&fs->ex);
     if (fs->gpu)
         ed_gpu_destroy(fs->gpu);
+    if (fs->gpu_ex)
+        ed_gpu_destroy(fs->gpu_ex);
     memset(fs, 0, sizeof *fs);
+}
+
+/* The first error message of a parallel loop over samples, into err. */
+static void first_error(const ed_err *errs, int J, ed_err *err)
+{
+    for (int j = 0; j < J; j++)
+        if (errs[j].msg[0]) {
+            ed_errf(err, "%s", errs[j].msg);
+            return;
+        }
+    ed_errf(err, "exact Chebyshev solve failed");
+}
+
+/* exact_chebyshev on the CPU: every sample's forward from x[j] (in place)
+ * to cheb_tol, its misfit; with lam, also its adjoint from lam[j] (in
+ * place) to cheb_tol. */
+static int cheb_exact_cpu(ed_fit_state *fs, const double *k, double **x, double **lam,
+                          double *misfit, ed_err *err)
+{
+    const ed_fit_opts *o = fs->o;
+    int J = fs->J, bad = 0;
+    ed_err *errs = calloc((size_t)J, sizeof(ed_err));
+    if (!errs)
+        return ed_errf(err, "out of memory");
+#pragma omp parallel for schedule(dynamic) num_threads(fs->nthreads) reduction(+ : bad) if (J > 1)
+    for (int j = 0; j < J; j++) {
+        const ed_system *sys = fs->sys;
+        ed_forward_stats st;
+        int rc = forward_chebyshev(sys, j, k, x[j], o->cheb_max, o->cheb_tol, &fs->cp, &fs->cw[j],
+                                   &st, &errs[j]);
+        if (rc > 0)
+            ed_log(2,
+                   "sample %d: exact Chebyshev forward stopped at residual %.3g after %d "
+                   "iterations",
+                   ED_SAMPLE_ID(sys, j), st.rel_res, st.iters);
+        misfit[j] = rc < 0 ? NAN : ed_misfit(&sys->ds->samples[j], sys->mesh->nv, x[j], fs->hv[j]);
+        if (rc >= 0 && lam) {
+            ed_adjoint_stats ast;
+            double *r = malloc(sizeof(double) * (size_t)fs->n);
+            if (!r) {
+                bad++;
+                continue;
+            }
+            /* hv[j] holds S^T(Sx - y); adjoint_chebyshev needs its own hv */
+            rc = adjoint_chebyshev(sys, j, k, x[j], fs->hv[j], lam[j], o->cheb_max, o->cheb_tol,
+                                   &fs->cp, &fs->cw[j], r, &ast, &errs[j]);
+            free(r);
+        }
+        if (rc < 0 || !isfinite(misfit[j])) {
+            if (!errs[j].msg[0])
+                ed_errf(&errs[j], "sample %d: exact Chebyshev solve gave a non-finite misfit",
+                        ED_SAMPLE_ID(sys, j));
+            bad++;
+        }
+    }
+    int rc = 0;
+    if (bad) {
+        first_error(errs, J, err);
+        rc = -1;
+    }
+    free(errs);
+    if (fs->sys->distributed)
+        rc = ed_comm_agree(rc, err);
+    return rc;
+}
+
+/* exact_chebyshev on the GPU (fs->gpu_ex, double, tolerance cheb_tol):
+ * every sample's forward from x[j] at k (x[j] not changed unless x_out);
+ * with lam_out, then its adjoint from 0, downloaded with the states. */
+static int cheb_exact_gpu(ed_fit_state *fs, const double *k, double *const *x, double *misfit,
+                          double **x_out, double **lam_out, ed_err *err)
+{
+    const ed_fit_opts *o = fs->o;
+    int J = fs->J, rc = -1;
+    double *eta = calloc((size_t)J + 1, sizeof(double));
+    double *g = malloc(sizeof(double) * (size_t)fs->nt);
+    int *ok = malloc(sizeof(int) * ((size_t)J + 1));
+    if (!eta || !g || !ok) {
+        ed_errf(err, "out of memory");
+        goto out;
+    }
+    if (ed_gpu_upload_states(fs->gpu_ex, x, x, lam_out ? fs->hv : NULL, err) ||
+        ed_gpu_forward_trial(fs->gpu_ex, k, o->cheb_max, &fs->cp, 0, 0.0, 0.0, misfit, eta, ok,
+                             err))
+        goto out;
+    for (int j = 0; j < J; j++)
+        if (!ok[j] || !isfinite(misfit[j])) {
+            ed_errf(err, "sample %d: exact Chebyshev forward (gpu) failed (inverted or non-finite)",
+                    ED_SAMPLE_ID(fs->sys, j));
+            goto out;
+        }
+    ed_gpu_accept(fs->gpu_ex);
+    if (lam_out) {
+        memset(eta, 0, sizeof(double) * (size_t)J);
+        if (ed_gpu_gradient(fs->gpu_ex, k, o->cheb_max, &fs->cp, eta, g, ok, err) ||
+            ed_gpu_download_lam(fs->gpu_ex, lam_out, err))
+            goto out;
+        for (int j = 0; j < J; j++)
+            if (!ok[j]) {
+                ed_errf(err, "sample %d: exact Chebyshev adjoint (gpu) failed (non-finite)",
+                        ED_SAMPLE_ID(fs->sys, j));
+                goto out;
+            }
+    }
+    if (x_out && ed_gpu_download_x(fs->gpu_ex, x_out, err))
+        goto out;
+    rc = 0;
+out:
+    free(eta);
+    free(g);
+    free(ok);
+    if (fs->sys->distributed)
+        rc = ed_comm_agree(rc, err);
+    return rc;
+}
+
+/* x(0) and a(0) by Chebyshev to cheb_tol from the rest shape (fs->x, set
+ * by fs_init) and lam = 0. */
+static int initial_state_chebyshev(ed_fit_state *fs, const double *k, ed_err *err)
+{
+    int J = fs->J;
+    for (int j = 0; j < J; j++) {
+        memcpy(fs->x[j], fs->sys->mesh->X, sizeof(double) * (size_t)fs->n);
+        memset(fs->lam[j], 0, sizeof(double) * (size_t)fs->n);
+        memset(fs->hv[j], 0, sizeof(double) * (size_t)fs->n);
+    }
+    int rc = fs->gpu_ex ? cheb_exact_gpu(fs, k, fs->x, fs->misfit, fs->x, fs->lam, err)
+                        : cheb_exact_cpu(fs, k, fs->x, fs->lam, fs->misfit, err);
+    if (rc)
+        return -1;
+    for (int j = 0; j < J; j++)
+        memcpy(fs->xprev[j], fs->x[j], sizeof(double) * (size_t)fs->n);
+    if (fs->gpu && ed_gpu_upload_states(fs->gpu, fs->x, fs->xprev, fs->lam, err))
+        return -1;
+    fs->factor_fresh = 0; /* no factor was made */
+    return 0;
 }
 
 int fs_initial_state(ed_fit_state *fs, const double *k, ed_err *err)
 {
+    if (fs->o->exact_chebyshev)
+        return initial_state_chebyshev(fs, k, err);
     /* a(0) exact too, solved with the factor that each sample's exact forward
      * leaves at x(0): the iterative adjoint then warm-starts from it (section
      * 5.3). Type II uses no factor after that (the watchdog's exact
@@ -518,10 +668,39 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
     return 0;
 }
 
+static int exact_objective_chebyshev(ed_fit_state *fs, const double *k, double *C, double *misfit,
+                                     ed_err *err)
+{
+    double t0 = ed_now();
+    double *mis = fs->ex.misfit;
+    int rc;
+    if (fs->gpu_ex) {
+        rc = cheb_exact_gpu(fs, k, fs->x, mis, NULL, NULL, err);
+    } else {
+        for (int j = 0; j < fs->J; j++)
+            memcpy(fs->ex.x[j], fs->x[j], sizeof(double) * (size_t)fs->n);
+        rc = cheb_exact_cpu(fs, k, fs->ex.x, NULL, mis, err);
+    }
+    fs->fwd_s += ed_now() - t0;
+    if (rc)
+        return -1;
+    double m = 0;
+    for (int j = 0; j < fs->J; j++)
+        m += mis[j];
+    if (fs->sys->distributed)
+        ed_comm_sum(&m, 1);
+    *C = m + ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k, NULL);
+    if (misfit)
+        *misfit = m;
+    return 0;
+}
+
 int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *misfit, ed_err *err)
 {
     if (fs_sync_x(fs, err))
         return -1;
+    if (fs->o->exact_chebyshev)
+        return exact_objective_chebyshev(fs, k, C, misfit, err);
     for (int j = 0; j < fs->J; j++)
         memcpy(fs->ex.x[j], fs->x[j], sizeof(double) * (size_t)fs->n);
     fs->ex.nopt.tol = fs->o->newton_tol;

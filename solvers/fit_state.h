@@ -29,6 +29,8 @@ typedef struct {
     double fwd_s, adj_s;   /* time spent since the last reset */
     unsigned char *adj_ok; /* per sample: its adjoint went into the gradient */
     ed_gpu *gpu;           /* --device gpu: states live on the device */
+    ed_gpu *gpu_ex;        /* exact_chebyshev on the GPU: a double context solving to
+                              cheb_tol (its own states; the fit's stay as they are) */
     int host_x_stale;      /* the device's accepted x is newer than fs->x */
     unsigned gpu_slots;    /* device checkpoint slots in use (bit s: slot s) */
 } ed_fit_state;
@@ -55,7 +57,8 @@ double fs_objective(ed_fit_state *fs, const double *k);
  * error, 1 if the adjoint diverged (non-finite). */
 int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err);
 
-/* Exact objective at k (exact Newton from the accepted states; they are not
+/* Exact objective at k (exact Newton from the accepted states, or with
+ * exact_chebyshev Chebyshev to cheb_tol; the accepted states are not
  * changed). Returns the misfit part in *misfit when non-NULL. */
 int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *misfit, ed_err *err);
 

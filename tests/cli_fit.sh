@@ -115,5 +115,26 @@ print("threads 1 vs 2: %d rows, %d differing values %s" % (len(a), len(bad), bad
 sys.exit(0 if len(a) == len(b) == 13 and not bad else 1)
 PY
 done
+# --exact-solver chebyshev: the exact evaluations by Chebyshev to --cheb-tol
+# agree with Newton's (row 0, the same k0; and the final row) to the
+# tolerance's accuracy; a fit without a Chebyshev forward refuses it
+"$ED" fit "$T/c4" --method type2-inexact --iters 10 --P 5 -o "$T/xn" --force -q
+"$ED" fit "$T/c4" --method type2-inexact --iters 10 --P 5 --exact-solver chebyshev -o "$T/xc" --force -q
+ok test $? -eq 0
+ok python3 - "$T/xn" "$T/xc" <<'PY'
+import csv, json, sys
+a, b = (list(csv.DictReader(open(d + "/iterations.csv"))) for d in sys.argv[1:3])
+r0 = abs(float(a[0]["obj_exact"]) - float(b[0]["obj_exact"])) / float(a[0]["obj_exact"])
+m = json.load(open(sys.argv[2] + "/meta.json"))
+print("exact objective at k0, Chebyshev against Newton: %.2e" % r0)
+sys.exit(0 if r0 <= 1e-4 and m["options"]["exact_solver"] == "chebyshev" else 1)
+PY
+"$ED" fit "$T/c4" --method type1-exact --exact-solver chebyshev -o "$T/xno" 2>"$T/err"
+ok test $? -ne 0
+ok grep -q "needs a Chebyshev forward" "$T/err"
+ok test ! -e "$T/xno"
+"$ED" fit "$T/c4" --method type2-inexact --exact-solver lu -o "$T/xno" 2>"$T/err"
+ok test $? -ne 0
+ok grep -q "newton or chebyshev" "$T/err"
 echo "$pass passed, $fail failed"
 [ $fail -eq 0 ]

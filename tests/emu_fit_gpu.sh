@@ -15,7 +15,8 @@
 # may be commands ("bash scripts/device_run.sh edbench"), and
 # EMU_FIT_DATA sets the dataset (default "cube --res 4"), EMU_FIT_METHODS
 # the methods (default "type2-inexact type3-inexact type2-inexact+lbfgs
-# type2-exact type3-exact"; NAME+lbfgs adds --lbfgs).
+# type2-exact type3-exact type2-inexact+xcheb"; NAME+lbfgs adds --lbfgs,
+# NAME+xcheb --exact-solver chebyshev).
 #   tests/emu_fit_gpu.sh CPU-EDBENCH GPU-EDBENCH [LOGDIR]
 set -u
 read -r -a CPU <<<"$1"
@@ -53,24 +54,33 @@ print("%s relative difference %.2e; final k_rel_err %.6f vs %.6f (%.2e)" % (what
 sys.exit(0 if worst <= otol and kd <= ktol and len(a) == len(b) else 1)
 PY
 }
-for spec in ${EMU_FIT_METHODS:-type2-inexact type3-inexact type2-inexact+lbfgs type2-exact type3-exact}; do
-    method=${spec%+lbfgs}
-    m=${spec/+/-} # run name
+for spec in ${EMU_FIT_METHODS:-type2-inexact type3-inexact type2-inexact+lbfgs type2-exact type3-exact type2-inexact+xcheb}; do
+    method=${spec%%+*}
+    m=${spec//+/-} # run name
     # the same thread count for both (a fit does not depend on it, but
     # L-BFGS turns any last-bit difference into 1e-6 within two iterations,
     # so the test does not rely on that)
     args=(--method "$method" --iters 20 --P 5 --threads 2)
     fmode=""
-    if [ "$method" != "$spec" ]; then
+    otol=1e-6
+    case $spec in *+lbfgs*)
         args+=(--lbfgs)
         fmode=final
-    fi
+        ;;
+    esac
+    # +xcheb: the exact evaluations by Chebyshev to --cheb-tol, on the GPU
+    # in a double context; x(0) is then a tolerance solve, so 1e-5 as for
+    # the exact methods
+    case $spec in *+xcheb*)
+        args+=(--exact-solver chebyshev)
+        otol=1e-5
+        ;;
+    esac
+    [ "${method%-exact}" != "$method" ] && otol=1e-5
     "${CPU[@]}" fit "$T/c" "${args[@]}" -o "$T/$m-cpu" -q
     ok test $? -eq 0
     "${GPU[@]}" fit "$T/c" "${args[@]}" --device gpu -o "$T/$m-gpu" -q
     ok test $? -eq 0
-    otol=1e-6
-    [ "${method%-exact}" != "$method" ] && otol=1e-5
     ok cmp_runs "$T/$m-cpu" "$T/$m-gpu" $otol 0.01
     if [ "${method%-exact}" != "$method" ]; then
         "${GPU[@]}" fit "$T/c" "${args[@]}" --device gpu --precision float -o "$T/no-$m" \

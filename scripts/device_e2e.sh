@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Teddy end to end on the GPU machine (through the bundle,
+# scripts/device_bundle.sh): type2-inexact --device gpu fits of the full
+# teddy (20 samples) with a wall-clock budget of $E2E_TIME s (default 20)
+# that counts everything from the start (set-up, x(0), gamma's
+# pre-computation, the watchdog), the exact evaluations by Chebyshev on
+# the device (--exact-solver chebyshev). Runs $E2E_RUNS (default
+# "float:gd float:lbfgs"; PRECISION:gd|lbfgs).
+#   bash scripts/device_e2e.sh OUTDIR
+set -u
+cd "$(dirname "$0")/.."
+OUT=${1:?usage: device_e2e.sh OUTDIR}
+E="bash scripts/device_run.sh edbench"
+W=/tmp/edbench-layouts
+mkdir -p "$OUT" $W
+T0=$SECONDS
+[ -f $W/teddy-data/problem.json ] || $E generate teddy --samples 20 -o $W/teddy-data --force -q
+echo "teddy ready at $((SECONDS - T0)) s"
+for run in ${E2E_RUNS:-float:gd float:lbfgs}; do
+    prec=${run%%:*}
+    upd=()
+    [ "${run#*:}" = lbfgs ] && upd=(--lbfgs)
+    name=e2e-$prec-${run#*:}
+    EDBENCH_GPU_BATCH=${E2E_BATCH:-1} $E fit $W/teddy-data --method type2-inexact "${upd[@]}" \
+        --device gpu --precision "$prec" --A 256 --B 256 --exact-solver chebyshev \
+        --iters 100000 --time-limit "${E2E_TIME:-20}" -o "$OUT/$name" --force -q >"$OUT/$name.log" 2>&1
+    echo "$name: exit $?, at $((SECONDS - T0)) s"
+    cut -d, -f1-4,8,9,12-15 "$OUT/$name/iterations.csv" | sed -n '1,3p;$p'
+    grep -c watchdog "$OUT/$name/iterations.csv"
+done
