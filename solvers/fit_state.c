@@ -169,6 +169,28 @@ void fs_free(ed_fit_state *fs)
     memset(fs, 0, sizeof *fs);
 }
 
+/* A tolerance-stopped GPU solve (context g): log the samples that hit the
+ * cap, as forward_one and the CPU adjoint do. */
+static void log_inner_gpu(const ed_fit_state *fs, const ed_gpu *g, int adjoint)
+{
+    int *it = malloc(sizeof(int) * (size_t)fs->J);
+    double *rr = malloc(sizeof(double) * (size_t)fs->J);
+    if (it && rr) {
+        ed_gpu_get_inner(g, adjoint, it, NULL, rr);
+        for (int j = 0; j < fs->J; j++) {
+            ed_log(3, "  sample %d: Chebyshev %s (gpu): %d iterations, residual %.6g",
+                   ED_SAMPLE_ID(fs->sys, j), adjoint ? "adjoint" : "forward", it[j], rr[j]);
+            if (rr[j] > fs->o->cheb_tol)
+                ed_log(2,
+                       "sample %d: exact Chebyshev %s (gpu) stopped at residual %.3g after %d "
+                       "iterations",
+                       ED_SAMPLE_ID(fs->sys, j), adjoint ? "adjoint" : "forward", rr[j], it[j]);
+        }
+    }
+    free(it);
+    free(rr);
+}
+
 /* The first error message of a parallel loop over samples, into err. */
 static void first_error(const ed_err *errs, int J, ed_err *err)
 {
@@ -252,6 +274,7 @@ static int cheb_exact_gpu(ed_fit_state *fs, const double *k, double *const *x, d
         ed_gpu_forward_trial(fs->gpu_ex, k, o->cheb_max, &fs->cp, 0, 0.0, 0.0, misfit, eta, ok,
                              err))
         goto out;
+    log_inner_gpu(fs, fs->gpu_ex, 0);
     for (int j = 0; j < J; j++)
         if (!ok[j] || !isfinite(misfit[j])) {
             ed_errf(err, "sample %d: exact Chebyshev forward (gpu) failed (inverted or non-finite)",
@@ -264,6 +287,7 @@ static int cheb_exact_gpu(ed_fit_state *fs, const double *k, double *const *x, d
         if (ed_gpu_gradient(fs->gpu_ex, k, o->cheb_max, &fs->cp, eta, g, ok, err) ||
             ed_gpu_download_lam(fs->gpu_ex, lam_out, err))
             goto out;
+        log_inner_gpu(fs, fs->gpu_ex, 1);
         for (int j = 0; j < J; j++)
             if (!ok[j]) {
                 ed_errf(err, "sample %d: exact Chebyshev adjoint (gpu) failed (non-finite)",
@@ -396,30 +420,6 @@ static void log_trial(const ed_fit_state *fs)
     free(resets);
 }
 
-/* An exact (tolerance-stopped) GPU solve: log the samples that hit the cap,
- * as forward_one and the CPU adjoint do. */
-static void log_inner_gpu(const ed_fit_state *fs, int adjoint)
-{
-    if (!fs->o->exact)
-        return;
-    int *it = malloc(sizeof(int) * (size_t)fs->J);
-    double *rr = malloc(sizeof(double) * (size_t)fs->J);
-    if (it && rr) {
-        ed_gpu_get_inner(fs->gpu, adjoint, it, NULL, rr);
-        for (int j = 0; j < fs->J; j++) {
-            ed_log(3, "  sample %d: Chebyshev %s (gpu): %d iterations, residual %.6g", j,
-                   adjoint ? "adjoint" : "forward", it[j], rr[j]);
-            if (rr[j] > fs->o->cheb_tol)
-                ed_log(2,
-                       "sample %d: exact Chebyshev %s (gpu) stopped at residual %.3g after %d "
-                       "iterations",
-                       j, adjoint ? "adjoint" : "forward", rr[j], it[j]);
-        }
-    }
-    free(it);
-    free(rr);
-}
-
 static int fs_forward_trial_gpu(ed_fit_state *fs, const double *k, double *C, ed_err *err)
 {
     double t0 = ed_now();
@@ -429,7 +429,8 @@ static int fs_forward_trial_gpu(ed_fit_state *fs, const double *k, double *C, ed
         return -1;
     fs->fwd_s += ed_now() - t0;
     log_trial(fs);
-    log_inner_gpu(fs, 0);
+    if (fs->o->exact)
+        log_inner_gpu(fs, fs->gpu, 0);
     double c[2] = {0, 0};
     for (int j = 0; j < fs->J; j++) {
         if (!fs->trial_ok[j] || !isfinite(fs->misfit_t[j]))
@@ -561,7 +562,8 @@ static int fs_gradient_gpu(ed_fit_state *fs, const double *k, double *g, ed_err 
     fs->adj_s += ed_now() - t0;
     if (rc)
         return -1;
-    log_inner_gpu(fs, 1);
+    if (fs->o->exact)
+        log_inner_gpu(fs, fs->gpu, 1);
     double bad = 0;
     for (int j = 0; j < fs->J; j++)
         bad += !fs->trial_ok[j];
