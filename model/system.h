@@ -68,13 +68,13 @@ void ed_system_diag_blocks(const ed_system *sys, int j, const double *k, const d
 void ed_system_hvp(const ed_system *sys, int j, const double *k, const double *x, const double *v,
                    double *out);
 
-/* gk[t] += w * sum_a lam_a . d(grad_a E)/dk_t, i.e. w * (E_kx lam)_t. */
 /* g = -sum_j (d grad E_j / dk)^T lam_j over the samples j < J with
  * use[j] (use NULL: all): dC/dk of the adjoint method. The samples are
  * added in their order, each term parallel over tets, so the sums do not
  * depend on which thread solved which sample. */
 void ed_system_dgrad_dk_sum(const ed_system *sys, int J, double *const *x, double *const *lam,
                             const unsigned char *use, double *g);
+/* gk[t] += w * sum_a lam_a . d(grad_a E)/dk_t, i.e. w * (E_kx lam)_t. */
 void ed_system_dgrad_dk_dot(const ed_system *sys, const double *x, const double *lam, double w,
                             double *gk);
 

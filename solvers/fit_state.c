@@ -191,15 +191,16 @@ static void log_inner_gpu(const ed_fit_state *fs, const ed_gpu *g, int adjoint)
     free(rr);
 }
 
-/* The first error message of a parallel loop over samples, into err. */
-static void first_error(const ed_err *errs, int J, ed_err *err)
+/* The first error message of a parallel loop over samples (errs[j]), or
+ * the fallback, into err. */
+static void first_error(const ed_err *errs, int J, const char *fallback, ed_err *err)
 {
     for (int j = 0; j < J; j++)
         if (errs[j].msg[0]) {
             ed_errf(err, "%s", errs[j].msg);
             return;
         }
-    ed_errf(err, "exact Chebyshev solve failed");
+    ed_errf(err, "%s", fallback);
 }
 
 /* exact_chebyshev on the CPU: every sample's forward from x[j] (in place)
@@ -246,7 +247,7 @@ static int cheb_exact_cpu(ed_fit_state *fs, const double *k, double **x, double 
     }
     int rc = 0;
     if (bad) {
-        first_error(errs, J, err);
+        first_error(errs, J, "exact Chebyshev solve failed", err);
         rc = -1;
     }
     free(errs);
@@ -257,21 +258,22 @@ static int cheb_exact_cpu(ed_fit_state *fs, const double *k, double **x, double 
 
 /* exact_chebyshev on the GPU (fs->gpu_ex, double, tolerance cheb_tol):
  * every sample's forward from x[j] at k (x[j] not changed unless x_out);
- * with lam_out, then its adjoint from 0, downloaded with the states. */
+ * with lam_out, then its adjoint at the result (warm start 0 lam_out, so
+ * from zero), downloaded with the states. */
 static int cheb_exact_gpu(ed_fit_state *fs, const double *k, double *const *x, double *misfit,
                           double **x_out, double **lam_out, ed_err *err)
 {
     const ed_fit_opts *o = fs->o;
     int J = fs->J, rc = -1;
-    double *eta = calloc((size_t)J + 1, sizeof(double));
+    double *eta = calloc((size_t)J + 1, sizeof(double)); /* warm-start factors: 0 */
     double *g = malloc(sizeof(double) * (size_t)fs->nt);
     int *ok = malloc(sizeof(int) * ((size_t)J + 1));
     if (!eta || !g || !ok) {
         ed_errf(err, "out of memory");
         goto out;
     }
-    if (ed_gpu_upload_states(fs->gpu_ex, x, x, lam_out ? fs->hv : NULL, err) ||
-        ed_gpu_forward_trial(fs->gpu_ex, k, o->cheb_max, &fs->cp, 0, 0.0, 0.0, misfit, eta, ok,
+    if (ed_gpu_upload_states(fs->gpu_ex, x, x, lam_out, err) ||
+        ed_gpu_forward_trial(fs->gpu_ex, k, o->cheb_max, &fs->cp, 0, 0.0, 0.0, misfit, NULL, ok,
                              err))
         goto out;
     log_inner_gpu(fs, fs->gpu_ex, 0);
@@ -283,7 +285,6 @@ static int cheb_exact_gpu(ed_fit_state *fs, const double *k, double *const *x, d
         }
     ed_gpu_accept(fs->gpu_ex);
     if (lam_out) {
-        memset(eta, 0, sizeof(double) * (size_t)J);
         if (ed_gpu_gradient(fs->gpu_ex, k, o->cheb_max, &fs->cp, eta, g, ok, err) ||
             ed_gpu_download_lam(fs->gpu_ex, lam_out, err))
             goto out;
@@ -307,15 +308,13 @@ out:
     return rc;
 }
 
-/* x(0) and a(0) by Chebyshev to cheb_tol from the rest shape (fs->x, set
- * by fs_init) and lam = 0. */
+/* x(0) and a(0) by Chebyshev to cheb_tol from the rest shape and lam = 0. */
 static int initial_state_chebyshev(ed_fit_state *fs, const double *k, ed_err *err)
 {
     int J = fs->J;
     for (int j = 0; j < J; j++) {
         memcpy(fs->x[j], fs->sys->mesh->X, sizeof(double) * (size_t)fs->n);
         memset(fs->lam[j], 0, sizeof(double) * (size_t)fs->n);
-        memset(fs->hv[j], 0, sizeof(double) * (size_t)fs->n);
     }
     int rc = fs->gpu_ex ? cheb_exact_gpu(fs, k, fs->x, fs->misfit, fs->x, fs->lam, err)
                         : cheb_exact_cpu(fs, k, fs->x, fs->lam, fs->misfit, err);
@@ -640,11 +639,7 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
     }
     int hrc = 0;
     if (hard) {
-        for (int j = 0; j < J; j++)
-            if (errs[j].msg[0]) {
-                ed_errf(err, "%s", errs[j].msg);
-                break;
-            }
+        first_error(errs, J, "adjoint solve failed", err);
         hrc = -1;
     }
     free(errs);
@@ -670,30 +665,31 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
     return 0;
 }
 
-static int exact_objective_chebyshev(ed_fit_state *fs, const double *k, double *C, double *misfit,
-                                     ed_err *err)
+/* The exact misfit summed over all samples (and ranks), into *m: Newton
+ * (ed_eval_exact_run) or, with exact_chebyshev, Chebyshev to cheb_tol,
+ * each from the accepted states (copied into fs->ex.x on the host). */
+static int exact_misfit(ed_fit_state *fs, const double *k, double *m, ed_err *err)
 {
-    double t0 = ed_now();
-    double *mis = fs->ex.misfit;
-    int rc;
-    if (fs->gpu_ex) {
-        rc = cheb_exact_gpu(fs, k, fs->x, mis, NULL, NULL, err);
-    } else {
+    if (!fs->gpu_ex)
         for (int j = 0; j < fs->J; j++)
             memcpy(fs->ex.x[j], fs->x[j], sizeof(double) * (size_t)fs->n);
-        rc = cheb_exact_cpu(fs, k, fs->ex.x, NULL, mis, err);
+    if (!fs->o->exact_chebyshev) {
+        fs->ex.nopt.tol = fs->o->newton_tol;
+        double C;
+        int rc = ed_eval_exact_run(&fs->ex, k, &C, NULL, err);
+        fs->factor_fresh = 0;
+        *m = fs->ex.misfit_total;
+        return rc;
     }
-    fs->fwd_s += ed_now() - t0;
-    if (rc)
+    double *mis = fs->ex.misfit;
+    if (fs->gpu_ex ? cheb_exact_gpu(fs, k, fs->x, mis, NULL, NULL, err)
+                   : cheb_exact_cpu(fs, k, fs->ex.x, NULL, mis, err))
         return -1;
-    double m = 0;
+    *m = 0;
     for (int j = 0; j < fs->J; j++)
-        m += mis[j];
+        *m += mis[j];
     if (fs->sys->distributed)
-        ed_comm_sum(&m, 1);
-    *C = m + ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k, NULL);
-    if (misfit)
-        *misfit = m;
+        ed_comm_sum(m, 1);
     return 0;
 }
 
@@ -701,18 +697,11 @@ int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *mis
 {
     if (fs_sync_x(fs, err))
         return -1;
-    if (fs->o->exact_chebyshev)
-        return exact_objective_chebyshev(fs, k, C, misfit, err);
-    for (int j = 0; j < fs->J; j++)
-        memcpy(fs->ex.x[j], fs->x[j], sizeof(double) * (size_t)fs->n);
-    fs->ex.nopt.tol = fs->o->newton_tol;
-    double t0 = ed_now();
-    int rc = ed_eval_exact_run(&fs->ex, k, C, NULL, err);
+    double t0 = ed_now(), m;
+    int rc = exact_misfit(fs, k, &m, err);
     fs->fwd_s += ed_now() - t0;
-    fs->factor_fresh = 0;
     if (rc)
         return -1;
-    double m = fs->ex.misfit_total;
     /* ed_eval_exact_run uses the dataset's tau; use the current one */
     *C = m + ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k, NULL);
     if (misfit)

@@ -5,7 +5,6 @@
 #include <string.h>
 
 #include "log.h"
-#include "tet_kernel.h"
 
 /* Inverts a symmetric 3x3 block in place; returns 0 if positive definite. */
 static int invert_spd3(double *A)

@@ -1192,11 +1192,6 @@ extern "C" void ed_gpu_get_inner(const ed_gpu *g, int adjoint, int *iters, int *
 
 extern "C" void ed_gpu_get_resets(const ed_gpu *g, int *forward_resets, int *adjoint_resets)
 {
-    const Base *b = g->b;
-    for (int j = 0; j < b->J; j++) {
-        if (forward_resets)
-            forward_resets[j] = b->res_fwd[j];
-        if (adjoint_resets)
-            adjoint_resets[j] = b->res_adj[j];
-    }
+    ed_gpu_get_inner(g, 0, NULL, forward_resets, NULL);
+    ed_gpu_get_inner(g, 1, NULL, adjoint_resets, NULL);
 }
