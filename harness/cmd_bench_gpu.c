@@ -21,14 +21,21 @@
 
 typedef struct {
     const char *name;
-    int order_mesh, gather, graphs, batch;
+    int order_mesh, gather, graphs, batch, fused;
 } layout;
 
+/* "-unfused": the per-sample decision of each inner iteration in a kernel
+ * of its own, for the cost of that launch */
 static const layout layouts[] = {
-    {"morton-atomic", 0, 0, 1, 0},       {"morton-gather", 0, 1, 1, 0},
-    {"mesh-atomic", 1, 0, 1, 0},         {"mesh-gather", 1, 1, 1, 0},
-    {"morton-atomic-plain", 0, 0, 0, 0}, {"morton-atomic-batch", 0, 0, 1, 1},
-    {"morton-gather-batch", 0, 1, 1, 1},
+    {"morton-atomic", 0, 0, 1, 0, 1},
+    {"morton-gather", 0, 1, 1, 0, 1},
+    {"mesh-atomic", 1, 0, 1, 0, 1},
+    {"mesh-gather", 1, 1, 1, 0, 1},
+    {"morton-atomic-plain", 0, 0, 0, 0, 1},
+    {"morton-atomic-batch", 0, 0, 1, 1, 1},
+    {"morton-gather-batch", 0, 1, 1, 1, 1},
+    {"morton-atomic-unfused", 0, 0, 1, 0, 0},
+    {"morton-atomic-batch-unfused", 0, 0, 1, 1, 0},
 };
 #define NLAYOUT (int)(sizeof layouts / sizeof layouts[0])
 
@@ -60,7 +67,7 @@ static int run_variant(const ed_system *sys, const layout *L, int use_float,
         goto out;
     }
     if (ed_gpu_create_ordered(&g, sys, use_float, L->order_mesh, err) ||
-        ed_gpu_configure(g, L->gather, L->graphs, L->batch, err))
+        ed_gpu_configure(g, L->gather, L->graphs, L->batch, L->fused, err))
         goto out;
     for (int it = 0; it <= outer; it++) {
         if (it == 1)
@@ -111,6 +118,10 @@ int cmd_bench_gpu(int argc, char **argv)
                 "    morton-atomic-batch  as morton-atomic, each tet block covering 4 samples\n"
                 "                         (2 in double) so that its mesh data is loaded once\n"
                 "    morton-gather-batch  the same with gather\n"
+                "    morton-atomic-unfused, morton-atomic-batch-unfused\n"
+                "                         as morton-atomic(-batch), with each inner iteration's\n"
+                "                         per-sample decision in a kernel of its own instead of\n"
+                "                         in the last block of the iteration's last kernel\n"
                 "  Appends nothing: FILE.csv is written anew, one row per variant as it is\n"
                 "  measured (bandwidth from the kernels' traffic model, mesh data counted\n"
                 "  per sample). Each row also gives its results' relative difference from\n"
@@ -215,9 +226,9 @@ int cmd_bench_gpu(int argc, char **argv)
             char env[160];
             snprintf(env, sizeof env,
                      "EDBENCH_GPU_ORDER=%s EDBENCH_GPU_SCATTER=%s EDBENCH_GPU_GRAPHS=%d "
-                     "EDBENCH_GPU_BATCH=%d",
+                     "EDBENCH_GPU_BATCH=%d EDBENCH_GPU_FUSED=%d",
                      L->order_mesh ? "mesh" : "morton", L->gather ? "gather" : "atomic", L->graphs,
-                     L->batch);
+                     L->batch, L->fused);
             fprintf(f,
                     "%s,%d,%d,%d,%s,%s,%s,%d,%d,%d,%.6f,%.6f,%.6f,%.1f,%.1f,%.0f,%.0f,%.12e,%.3e,"
                     "%.3e\n",

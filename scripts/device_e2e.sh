@@ -5,7 +5,8 @@
 # that counts everything from the start (set-up, x(0), gamma's
 # pre-computation, the watchdog), the exact evaluations by Chebyshev on
 # the device (--exact-solver chebyshev). Runs $E2E_RUNS (default
-# "float:gd float:lbfgs"; PRECISION:gd|lbfgs).
+# "float:gd float:lbfgs"; PRECISION:gd|lbfgs[:METHOD[:CHEB_TOL]], METHOD
+# default type2-inexact, CHEB_TOL the --cheb-tol of the exact solves).
 #   bash scripts/device_e2e.sh OUTDIR
 set -u
 cd "$(dirname "$0")/.."
@@ -17,12 +18,15 @@ T0=$SECONDS
 [ -f $W/teddy-data/problem.json ] || $E generate teddy --samples 20 -o $W/teddy-data --force -q
 echo "teddy ready at $((SECONDS - T0)) s"
 for run in ${E2E_RUNS:-float:gd float:lbfgs}; do
-    prec=${run%%:*}
+    IFS=: read -r prec upd_name method tol <<<"$run"
+    method=${method:-type2-inexact}
     upd=()
-    [ "${run#*:}" = lbfgs ] && upd=(--lbfgs)
-    name=e2e-$prec-${run#*:}
-    EDBENCH_GPU_BATCH=${E2E_BATCH:-1} $E fit $W/teddy-data --method type2-inexact "${upd[@]}" \
-        --device gpu --precision "$prec" --A 256 --B 256 --exact-solver chebyshev \
+    [ "$upd_name" = lbfgs ] && upd=(--lbfgs)
+    extra=()
+    [ -n "$tol" ] && extra=(--cheb-tol "$tol")
+    name=e2e-$method-$prec-$upd_name${tol:+-tol$tol}
+    EDBENCH_GPU_BATCH=${E2E_BATCH:-1} $E fit $W/teddy-data --method "$method" "${upd[@]}" \
+        --device gpu --precision "$prec" --A 256 --B 256 --exact-solver chebyshev "${extra[@]}" \
         --iters 100000 --time-limit "${E2E_TIME:-20}" -o "$OUT/$name" --force -q >"$OUT/$name.log" 2>&1
     echo "$name: exit $?, at $((SECONDS - T0)) s"
     cut -d, -f1-4,8,9,12-15 "$OUT/$name/iterations.csv" | sed -n '1,3p;$p'

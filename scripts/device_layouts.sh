@@ -19,8 +19,9 @@
 #          of the teddy's table, for s/iter and time to a k error:
 #          $LAYOUT_FIT_RUNS (default "float:gd float:lbfgs"; PRECISION:gd|lbfgs);
 #   ncu    while the call is younger than $LAYOUT_NCU_UNTIL s (420): Nsight
-#          Compute on the teddy's float tet, gather and vertex kernels, per
-#          batched layout.
+#          Compute on the float tet, gather and vertex kernels of dataset
+#          $LAYOUT_NCU_DATA (default teddy), per layout of $LAYOUT_NCU_LAYOUTS
+#          (default the batched ones).
 #   bash scripts/device_layouts.sh OUTDIR
 set -u
 cd "$(dirname "$0")/.."
@@ -94,19 +95,19 @@ step_fits() {
 }
 
 step_ncu() {
-    command -v ncu >/dev/null && [ -f $W/teddy-data/problem.json ] || {
-        echo "ncu: no ncu or no teddy dataset"
+    local lay d=${LAYOUT_NCU_DATA:-teddy}
+    command -v ncu >/dev/null && [ -f $W/$d-data/problem.json ] || {
+        echo "ncu: no ncu or no $d dataset"
         return
     }
-    local lay
     for lay in ${LAYOUT_NCU_LAYOUTS:-morton-atomic-batch morton-gather-batch}; do
         [ $((SECONDS - T0)) -gt "${LAYOUT_NCU_UNTIL:-420}" ] && break
-        EDBENCH_GPU_GRAPHS=0 timeout 90 ncu --target-processes all -k 'regex:k_tet|k_gather|k_vec|k_decide' \
+        timeout 90 ncu --target-processes all -k 'regex:k_tet|k_gather|k_vec|k_decide' \
             --launch-skip 400 --launch-count 8 --section SpeedOfLight --section Occupancy \
-            --section MemoryWorkloadAnalysis --section LaunchStats \
-            $E bench-gpu $W/teddy-data -o "$W/ncu-$lay.csv" --outer 1 --precision float \
-            --layouts "$lay" >"$OUT/ncu-$lay.txt" 2>&1
-        echo "ncu $lay: exit $?, at $((SECONDS - T0)) s"
+            --section MemoryWorkloadAnalysis --section LaunchStats --section WarpStateStats \
+            $E bench-gpu $W/$d-data -o "$W/ncu-$lay.csv" --outer 1 --precision float \
+            --layouts "$lay" >"$OUT/ncu-$d-$lay.txt" 2>&1
+        echo "ncu $d $lay: exit $?, at $((SECONDS - T0)) s"
     done
 }
 

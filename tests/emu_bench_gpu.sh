@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # edbench bench-gpu on the host emulation of the CUDA kernels: every memory
 # layout (Morton or mesh numbering, atomic or gather scatter, graphs or
-# plain launches) gives the first layout's misfit and gradient up to the
+# plain launches, samples batched, the decision fused or not) gives the first layout's misfit and gradient up to the
 # order of floating-point sums (double 1e-10, float 1e-3 relative), one
 # whole CSV row per variant; bad options fail with exit 2, a bad
 # EDBENCH_GPU_ORDER makes fit --device gpu fail with a message naming it.
@@ -20,15 +20,16 @@ ok test $? -eq 0
 python3 - "$T/b.csv" <<'PY'
 import csv, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
-layouts = {"morton-atomic", "morton-gather", "mesh-atomic", "mesh-gather", "morton-atomic-plain", "morton-atomic-batch", "morton-gather-batch"}
-assert len(rows) == 14, "%d rows" % len(rows)
+layouts = {"morton-atomic", "morton-gather", "mesh-atomic", "mesh-gather", "morton-atomic-plain", "morton-atomic-batch", "morton-gather-batch",
+           "morton-atomic-unfused", "morton-atomic-batch-unfused"}
+assert len(rows) == 2 * len(layouts), "%d rows" % len(rows)
 for r in rows:
     tol = 1e-10 if r["precision"] == "double" else 1e-3
     assert r["layout"] in layouts, r["layout"]
     assert float(r["misfit"]) > 0
     dm, dg = float(r["misfit_rel_diff"]), float(r["grad_rel_diff"])
     assert dm <= tol and dg <= tol, (r["precision"], r["layout"], dm, dg)
-    print("%s %-20s misfit %.3e gradient %.3e" % (r["precision"], r["layout"], dm, dg))
+    print("%s %-27s misfit %.3e gradient %.3e" % (r["precision"], r["layout"], dm, dg))
 PY
 ok test $? -eq 0
 "$ED" bench-gpu "$T/c" -o "$T/x.csv" --layouts morton-atomic,bogus >"$T/err" 2>&1
@@ -40,5 +41,9 @@ EDBENCH_GPU_ORDER=hilbert "$ED" fit "$T/c" --method type2-inexact --device gpu -
     -o "$T/f" -q >"$T/err" 2>&1
 ok test $? -ne 0
 ok grep -q "EDBENCH_GPU_ORDER: unknown value 'hilbert'" "$T/err"
+EDBENCH_GPU_FUSED=2 "$ED" fit "$T/c" --method type2-inexact --device gpu --iters 1 \
+    -o "$T/f" -q >"$T/err" 2>&1
+ok test $? -ne 0
+ok grep -q "EDBENCH_GPU_FUSED: unknown value '2'" "$T/err"
 echo "$pass passed, $fail failed"
 test $fail -eq 0

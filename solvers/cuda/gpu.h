@@ -40,8 +40,8 @@ typedef struct ed_gpu ed_gpu;
  * inputs and outputs stay in the mesh's numbering.
  * The environment variables EDBENCH_GPU_ORDER (morton|mesh: keep the
  * mesh's numbering), EDBENCH_GPU_SCATTER (atomic|gather) and
- * EDBENCH_GPU_GRAPHS (0|1), EDBENCH_GPU_BATCH (0|1) preset the layout and
- * ed_gpu_configure; another
+ * EDBENCH_GPU_GRAPHS (0|1), EDBENCH_GPU_BATCH (0|1), EDBENCH_GPU_FUSED (1|0)
+ * preset the layout and ed_gpu_configure; another
  * value is an error. */
 int ed_gpu_create(ed_gpu **g, const ed_system *sys, int use_float, ed_err *err);
 /* The same without the environment: order_mesh = 1 keeps the mesh's
@@ -127,7 +127,10 @@ void ed_gpu_get_resets(const ed_gpu *g, int *forward_resets, int *adjoint_resets
  *   graphs = 1: the inner loop is replayed from CUDA graphs (blocks of
  *               iterations), 0: plain launches;
  *   batch = 1:  each tet block covers several samples (4 in float, 2 in
- *               double), loading its mesh data once for them; 0: one. */
-int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, ed_err *err);
+ *               double), loading its mesh data once for them; 0: one;
+ *   fused = 1:  each sample's accept/undo decision of an inner iteration
+ *               runs in the last block of the iteration's last kernel;
+ *               0: in a kernel of its own (one launch more per iteration). */
+int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, int fused, ed_err *err);
 
 #endif

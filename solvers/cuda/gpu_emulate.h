@@ -51,6 +51,14 @@ template <class T> static inline T atomicAdd(T *p, T v)
     *p += v;
     return o;
 }
+/* loads past L1 and fences order nothing when one thread runs at a time */
+template <class T> static inline T __ldcg(const T *p)
+{
+    return *p;
+}
+static inline void __threadfence()
+{
+}
 static inline double __dmul_rn(double a, double b)
 {
     return a * b;

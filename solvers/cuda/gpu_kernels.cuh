@@ -287,6 +287,97 @@ __device__ __forceinline__ void begin_iter(SampleCtl *c, const Params *p)
     next_omega(c, p);
 }
 
+// The safeguard of forward_chebyshev.c / adjoint_chebyshev.c, for sample j:
+// if !(E_new <= E + ED_CHEB_RISE_TOL |E|) undo the step, restart the acceleration and
+// alpha *= 0.7 (stop after 50 + iters/4 resets); else accept it, and with a
+// tolerance stop once the accepted iterate's |g| / bn <= tol (k_res2 summed
+// |g|^2 into acc[A_RES2]). The accumulators that other blocks of the same
+// launch added to (En, Eabs, bad, acc) are read past L1 (__ldcg), so that
+// the fused variant (decide_if_last) sees their final values.
+__device__ __forceinline__ void decide_sample(SampleCtl *c, const Params *p, double *acc, int j)
+{
+    if (c->done)
+        return;
+    double En = __ldcg(&c->bad) ? INFINITY : __ldcg(&c->En);
+    double lim = __dadd_rn(c->E, __dmul_rn(p->tol_rel, fabs(c->E)));
+    if (p->tol_noise > 0)
+        lim += p->tol_noise * __ldcg(&c->Eabs);
+    c->iters++;
+    if (!(En <= lim)) {
+        c->resets++;
+        c->alpha = __dmul_rn(c->alpha, 0.7);
+        c->accel = 0;
+        c->omega = 1.0;
+        c->slot[S_XP] = c->slot[S_XC];
+        if (c->resets > p->limit)
+            c->done = 1;
+    } else {
+        int xc = c->slot[S_XC], xn = c->slot[S_XN];
+        c->slot[S_XP] = xc;
+        c->slot[S_XC] = xn;
+        c->slot[S_XN] = 3 - xc - xn;
+        int gc = c->slot[S_GC];
+        c->slot[S_GC] = c->slot[S_GN];
+        c->slot[S_GN] = gc;
+        c->E = En;
+        if (p->tol > 0 && sqrt(__ldcg(&acc[j * NACC + A_RES2])) / c->bn <= p->tol)
+            c->done = 1;
+    }
+    if (p->tol > 0)
+        acc[j * NACC + A_RES2] = 0;
+    next_omega(c, p);
+    c->En = c->Eabs = 0;
+    c->bad = 0;
+}
+
+// The decision as its own launch, after the iteration's last kernel.
+__global__ void k_decide(SampleCtl *ctl, const Params *p, double *acc, int J)
+{
+    int j = blockIdx.x * blockDim.x + threadIdx.x;
+    if (j < J)
+        decide_sample(ctl + j, p, acc, j);
+}
+
+// The decision fused into the iteration's last kernel (one launch fewer per
+// inner iteration): the last block of the grid's row blockIdx.y to finish
+// (blocks count themselves in cnt[blockIdx.y], which that block resets)
+// decides the row's samples [j0, j0 + nj). cnt == nullptr: no decision
+// (the kernel is not the last of an iteration). Must be reached by every
+// thread of a block that did not return as a whole (a block whose samples
+// are all done may return: nothing of those samples is decided).
+struct Decide {
+    const Params *p;
+    double *acc;
+    unsigned *cnt;
+};
+__device__ __forceinline__ void decide_if_last(const Decide &d, SampleCtl *ctl, int j0, int nj)
+{
+    if (!d.cnt)
+        return;
+#ifdef ED_GPU_EMULATE
+    /* blocks run one after another: the row's last block is the last one run */
+    if (threadIdx.x != 0 || ++d.cnt[blockIdx.y] != gridDim.x)
+        return;
+    d.cnt[blockIdx.y] = 0;
+    for (int jj = 0; jj < nj; jj++)
+        decide_sample(ctl + j0 + jj, d.p, d.acc, j0 + jj);
+#else
+    __shared__ int last;
+    __threadfence(); /* this thread's atomics and stores before the count */
+    __syncthreads();
+    if (threadIdx.x == 0) {
+        last = atomicAdd(&d.cnt[blockIdx.y], 1u) == gridDim.x - 1;
+        if (last) {
+            __threadfence();
+            d.cnt[blockIdx.y] = 0;
+        }
+    }
+    __syncthreads();
+    if (last && (int)threadIdx.x < nj)
+        decide_sample(ctl + j0 + threadIdx.x, d.p, d.acc, j0 + threadIdx.x);
+#endif
+}
+
 // ---- vertex kernels --------------------------------------------------------
 
 // STEP: the Jacobi + Chebyshev step of forward_chebyshev.c / adjoint_chebyshev.c,
@@ -350,28 +441,30 @@ __global__ void __launch_bounds__(TPB)
 template <class T>
 __global__ void __launch_bounds__(TPB)
     k_gather(SampleCtl *ctl, const int *__restrict__ vptr, const T *__restrict__ contrib,
-             VRef<T> gr, int nv, int nrun)
+             VRef<T> gr, int nv, int nrun, Decide dec)
 {
     int j = blockIdx.y;
     SampleCtl *c = ctl + j;
     if (c->done)
         return;
     int v = blockIdx.x * blockDim.x + threadIdx.x;
-    if (v >= nv)
-        return;
-    const T *cj = contrib + (size_t)j * 3 * nrun;
-    T s0 = 0, s1 = 0, s2 = 0;
-    const int q1 = vptr[v + 1];
+    if (ED_PHASE(0) && v < nv) {
+        const T *cj = contrib + (size_t)j * 3 * nrun;
+        T s0 = 0, s1 = 0, s2 = 0;
+        const int q1 = vptr[v + 1];
 #pragma unroll 4
-    for (int q = vptr[v]; q < q1; q++) {
-        s0 += cj[3 * (size_t)q + 0];
-        s1 += cj[3 * (size_t)q + 1];
-        s2 += cj[3 * (size_t)q + 2];
+        for (int q = vptr[v]; q < q1; q++) {
+            s0 += cj[3 * (size_t)q + 0];
+            s1 += cj[3 * (size_t)q + 1];
+            s2 += cj[3 * (size_t)q + 2];
+        }
+        T *g = at(gr, c, j, 3 * (size_t)nv) + 3 * (size_t)v;
+        g[0] += s0;
+        g[1] += s1;
+        g[2] += s2;
     }
-    T *g = at(gr, c, j, 3 * (size_t)nv) + 3 * (size_t)v;
-    g[0] += s0;
-    g[1] += s1;
-    g[2] += s2;
+    if (ED_PHASE(1))
+        decide_if_last(dec, ctl, j, 1);
 }
 
 // ---- tet kernels -------------------------------------------------------------
@@ -465,7 +558,7 @@ template <class T> constexpr int tet_batch()
 template <class T, bool GATHER, int SJ>
 __global__ void __launch_bounds__(TPB_T)
     k_tet_grad(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xr, VRef<T> gr, T *contrib,
-               int nbt, int J)
+               int nbt, int J, Decide dec)
 {
     const size_t n = 3 * (size_t)m.nv;
     const int j0 = blockIdx.y * SJ;
@@ -541,6 +634,8 @@ __global__ void __launch_bounds__(TPB_T)
             block_add(e, 0.0, &c->En, nullptr);
         }
     }
+    if (ED_PHASE(2))
+        decide_if_last(dec, ctl, j0, J - j0 < SJ ? J - j0 : SJ);
 }
 
 // Hessian-vector product at the fixed state xf along v (ed_system_hvp):
@@ -549,7 +644,7 @@ __global__ void __launch_bounds__(TPB_T)
 template <class T, bool GATHER, int SJ>
 __global__ void __launch_bounds__(TPB_T)
     k_tet_hvp(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xf, VRef<T> vr, VRef<T> gr,
-              T *contrib, int nbt, int J)
+              T *contrib, int nbt, int J, Decide dec)
 {
     const size_t n = 3 * (size_t)m.nv;
     const int j0 = blockIdx.y * SJ;
@@ -608,6 +703,8 @@ __global__ void __launch_bounds__(TPB_T)
             block_add(0.5 * q, 0.5 * qa, &c->En, &c->Eabs);
         }
     }
+    if (ED_PHASE(2))
+        decide_if_last(dec, ctl, j0, J - j0 < SJ ? J - j0 : SJ);
 }
 
 // Block-Jacobi diagonal (ed_jacobi_blocks): per tet the 4 diagonal 3x3
@@ -722,7 +819,8 @@ __global__ void __launch_bounds__(TPB)
 // Inside the inner loop with a tolerance: acc[j][A_RES2] += |g|^2 at the
 // new iterate, for the samples that are not done (k_decide reads it).
 template <class T>
-__global__ void __launch_bounds__(TPB) k_res2(SampleCtl *ctl, VRef<T> gr, double *acc, int nv)
+__global__ void __launch_bounds__(TPB)
+    k_res2(SampleCtl *ctl, VRef<T> gr, double *acc, int nv, Decide dec)
 {
     int j = blockIdx.y;
     const SampleCtl *c = ctl + j;
@@ -731,12 +829,15 @@ __global__ void __launch_bounds__(TPB) k_res2(SampleCtl *ctl, VRef<T> gr, double
     size_t n = 3 * (size_t)nv;
     int v = blockIdx.x * blockDim.x + threadIdx.x;
     double s = 0;
-    if (v < nv) {
+    if (ED_PHASE(0) && v < nv) {
         const T *a = at(gr, c, j, n) + 3 * (size_t)v;
         for (int i = 0; i < 3; i++)
             s += (double)a[i] * (double)a[i];
     }
-    block_add(s, 0.0, &acc[j * NACC + A_RES2], nullptr);
+    if (ED_PHASE(0))
+        block_add(s, 0.0, &acc[j * NACC + A_RES2], nullptr);
+    if (ED_PHASE(1))
+        decide_if_last(dec, ctl, j, 1);
 }
 
 // out = a - b, acc[j][idx] += |out|^2 (d = x - x_prev of eq. 14).
@@ -975,51 +1076,6 @@ __global__ void k_start(SampleCtl *ctl, const Params *p, double *acc, const doub
             c->done = 1;
         *res2 = 0;
     }
-    c->En = c->Eabs = 0;
-    c->bad = 0;
-}
-
-// The safeguard of forward_chebyshev.c / adjoint_chebyshev.c, per sample:
-// if !(E_new <= E + ED_CHEB_RISE_TOL |E|) undo the step, restart the acceleration and
-// alpha *= 0.7 (stop after 50 + iters/4 resets); else accept it, and with a
-// tolerance stop once the accepted iterate's |g| / bn <= tol (k_res2 summed
-// |g|^2 into acc[A_RES2]).
-__global__ void k_decide(SampleCtl *ctl, const Params *p, double *acc, int J)
-{
-    int j = blockIdx.x * blockDim.x + threadIdx.x;
-    if (j >= J)
-        return;
-    SampleCtl *c = ctl + j;
-    if (c->done)
-        return;
-    double En = c->bad ? INFINITY : c->En;
-    double lim = __dadd_rn(c->E, __dmul_rn(p->tol_rel, fabs(c->E)));
-    if (p->tol_noise > 0)
-        lim += p->tol_noise * c->Eabs;
-    c->iters++;
-    if (!(En <= lim)) {
-        c->resets++;
-        c->alpha = __dmul_rn(c->alpha, 0.7);
-        c->accel = 0;
-        c->omega = 1.0;
-        c->slot[S_XP] = c->slot[S_XC];
-        if (c->resets > p->limit)
-            c->done = 1;
-    } else {
-        int xc = c->slot[S_XC], xn = c->slot[S_XN];
-        c->slot[S_XP] = xc;
-        c->slot[S_XC] = xn;
-        c->slot[S_XN] = 3 - xc - xn;
-        int gc = c->slot[S_GC];
-        c->slot[S_GC] = c->slot[S_GN];
-        c->slot[S_GN] = gc;
-        c->E = En;
-        if (p->tol > 0 && sqrt(acc[j * NACC + A_RES2]) / c->bn <= p->tol)
-            c->done = 1;
-    }
-    if (p->tol > 0)
-        acc[j * NACC + A_RES2] = 0;
-    next_omega(c, p);
     c->En = c->Eabs = 0;
     c->bad = 0;
 }

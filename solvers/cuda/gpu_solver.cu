@@ -138,8 +138,10 @@ template <class T> struct Ctx : Base {
     double *acc = nullptr, *eta = nullptr, *grad = nullptr;
     SampleOut *out = nullptr;
     int *nfallback = nullptr;
-    double *fnorm = nullptr; // |f_ext| per sample (ed_system's fext_norm)
-    int *nact = nullptr;     // with a tolerance: samples still iterating (k_active)
+    double *fnorm = nullptr;  // |f_ext| per sample (ed_system's fext_norm)
+    int *nact = nullptr;      // with a tolerance: samples still iterating (k_active)
+    unsigned *dcnt = nullptr; // per grid row: blocks finished (decide_if_last), 0 between launches
+    int fused_decide = 1;     // the decision inside the iteration's last kernel
     // pinned host staging
     Params *h_prm = nullptr;
     T *h_k = nullptr;
@@ -301,23 +303,25 @@ template <class T> struct Traffic {
 // per-vertex sums.
 template <class T, bool GATHER, int SJ>
 static int tet_kernel(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, double bytes,
-                      ed_err *err)
+                      Decide dec, ed_err *err)
 {
     const unsigned nbt = nblk(c.nt, TPB_T), nbs = nblk(c.max_spr, TPB_T);
     const dim3 gt(nbt + nbs, nblk(c.J, SJ));
     if (hvp)
-        return launch_n(c, 2, k_tet_hvp<T, GATHER, SJ>, gt, TPB_T, bytes, err, c.ctl, c.mesh(),
-                        c.springs(), xfix, x, g, c.contrib, (int)nbt, c.J);
-    return launch_n(c, 2, k_tet_grad<T, GATHER, SJ>, gt, TPB_T, bytes, err, c.ctl, c.mesh(),
-                    c.springs(), x, g, c.contrib, (int)nbt, c.J);
+        return launch_n(c, 3, k_tet_hvp<T, GATHER, SJ>, gt, TPB_T, bytes, err, c.ctl, c.mesh(),
+                        c.springs(), xfix, x, g, c.contrib, (int)nbt, c.J, dec);
+    return launch_n(c, 3, k_tet_grad<T, GATHER, SJ>, gt, TPB_T, bytes, err, c.ctl, c.mesh(),
+                    c.springs(), x, g, c.contrib, (int)nbt, c.J, dec);
 }
 
 // One pass of a tet kernel over all samples: energy + gradient at x into g
 // (hvp = 0), or g += H(xfix) x (hvp = 1); then, in the gather variant, the
-// per-vertex sums.
+// per-vertex sums. dec: the decision fused into the pass's last kernel
+// (cnt == nullptr: none).
 template <class T>
-static int tet_pass(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, ed_err *err)
+static int tet_pass(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, Decide dec, ed_err *err)
 {
+    const Decide none = {nullptr, nullptr, nullptr}, dtet = c.gather ? none : dec;
     typedef Traffic<T> Tr;
     constexpr int SB = tet_batch<T>();
     const int J = c.J, nv = c.nv, nt = c.nt;
@@ -326,20 +330,24 @@ static int tet_pass(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, ed_e
         (double)c.nspr * Tr::spring(1);
     int rc;
     if (c.gather)
-        rc = c.batch ? tet_kernel<T, true, SB>(c, hvp, xfix, x, g, bytes, err)
-                     : tet_kernel<T, true, 1>(c, hvp, xfix, x, g, bytes, err);
+        rc = c.batch ? tet_kernel<T, true, SB>(c, hvp, xfix, x, g, bytes, dtet, err)
+                     : tet_kernel<T, true, 1>(c, hvp, xfix, x, g, bytes, dtet, err);
     else
-        rc = c.batch ? tet_kernel<T, false, SB>(c, hvp, xfix, x, g, bytes, err)
-                     : tet_kernel<T, false, 1>(c, hvp, xfix, x, g, bytes, err);
+        rc = c.batch ? tet_kernel<T, false, SB>(c, hvp, xfix, x, g, bytes, dtet, err)
+                     : tet_kernel<T, false, 1>(c, hvp, xfix, x, g, bytes, dtet, err);
     if (rc)
         return -1;
     if (!c.gather)
         return 0;
-    return launch(c, k_gather<T>, dim3(nblk(nv, TPB), J), TPB, (double)J * Tr::gatherk(nv, c.nrun),
-                  err, c.ctl, (const int *)c.vptr, (const T *)c.contrib, g, nv, c.nrun);
+    return launch_n(c, 2, k_gather<T>, dim3(nblk(nv, TPB), J), TPB,
+                    (double)J * Tr::gatherk(nv, c.nrun), err, c.ctl, (const int *)c.vptr,
+                    (const T *)c.contrib, g, nv, c.nrun, dec);
 }
 
-// One inner iteration for all samples (mode 0 forward, 1 adjoint).
+// One inner iteration for all samples (mode 0 forward, 1 adjoint): the
+// step (k_vec), the tet pass, with a tolerance |g|^2 (k_res2), and the
+// per-sample decision, fused into the last of these kernels unless
+// c.fused_decide is 0 (EDBENCH_GPU_FUSED_DECIDE=0: its own launch).
 template <class T> static int iteration(Ctx<T> &c, int mode, ed_err *err)
 {
     typedef Traffic<T> Tr;
@@ -347,13 +355,17 @@ template <class T> static int iteration(Ctx<T> &c, int mode, ed_err *err)
     VRef<T> xc = vslot(c.P3, 3, S_XC), xp = vslot(c.P3, 3, S_XP), xn = vslot(c.P3, 3, S_XN);
     VRef<T> gcur = vslot(c.P2, 2, S_GC), gnew = vslot(c.P2, 2, S_GN);
     const T *b = mode == 0 ? c.fext : c.r;
+    const Decide none = {nullptr, nullptr, nullptr},
+                 dec = c.fused_decide ? Decide{c.prm, c.acc, c.dcnt} : none;
     if (launch(c, k_vec<T, true>, dim3(nblk(nv, TPB), J), TPB, (double)J * nv * Tr::vec(true, true),
                err, c.ctl, xc, xp, gcur, (const T *)c.Dinv, xn, gnew, b, nv) ||
-        tet_pass(c, mode, vfixed(c.xa, 1, 0), xn, gnew, err))
+        tet_pass(c, mode, vfixed(c.xa, 1, 0), xn, gnew, c.tol > 0 ? none : dec, err))
         return -1;
-    if (c.tol > 0 && launch(c, k_res2<T>, dim3(nblk(nv, TPB), J), TPB,
-                            (double)J * nv * 3 * sizeof(T), err, c.ctl, gnew, c.acc, nv))
+    if (c.tol > 0 && launch_n(c, 2, k_res2<T>, dim3(nblk(nv, TPB), J), TPB,
+                              (double)J * nv * 3 * sizeof(T), err, c.ctl, gnew, c.acc, nv, dec))
         return -1;
+    if (c.fused_decide)
+        return 0;
     return launch(c, k_decide, dim3(nblk(J, TPB_S)), TPB_S, (double)J * 2 * sizeof(SampleCtl), err,
                   c.ctl, (const Params *)c.prm, c.acc, J);
 }
@@ -469,7 +481,7 @@ static int evaluate(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, cons
                (double)J * nv * Tr::vec(false, b != nullptr), err, c.ctl, unused, unused, unused,
                (const T *)c.Dinv, x, g, b, nv))
         return -1;
-    return tet_pass(c, hvp, xfix, x, g, err);
+    return tet_pass(c, hvp, xfix, x, g, Decide{nullptr, nullptr, nullptr}, err);
 }
 
 template <class T> static int upload_k(Ctx<T> &c, const double *k, ed_err *err)
@@ -710,7 +722,8 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
         dalloc(c, &c.prm, 1, err) || dalloc(c, &c.acc, (size_t)NACC * J, err) ||
         dalloc(c, &c.eta, J, err) || dalloc(c, &c.grad, nt, err) || dalloc(c, &c.out, J, err) ||
         dalloc(c, &c.nfallback, 1, err) || dalloc(c, &c.fnorm, J, err) ||
-        dalloc(c, &c.nact, 1, err) || upload(c.fnorm, sys->fext_norm, J, err))
+        dalloc(c, &c.nact, 1, err) || dalloc(c, &c.dcnt, J, err) ||
+        upload(c.fnorm, sys->fext_norm, J, err))
         return -1;
     CK(cudaMallocHost((void **)&c.h_prm, sizeof(Params)));
     CK(cudaMallocHost((void **)&c.h_k, sizeof(T) * nt));
@@ -719,6 +732,7 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
     CK(cudaMallocHost((void **)&c.h_out, sizeof(SampleOut) * J));
     CK(cudaMallocHost((void **)&c.h_nact, sizeof(int)));
     CK(cudaMemset(c.ctl, 0, sizeof(SampleCtl) * J));
+    CK(cudaMemset(c.dcnt, 0, sizeof(unsigned) * J));
     CK(cudaMemset(c.lam, 0, sizeof(T) * Jn));
     CK(cudaMemset(c.P3, 0, sizeof(T) * 3 * Jn));
     CK(cudaMemset(c.P2, 0, sizeof(T) * 2 * Jn));
@@ -743,15 +757,17 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
     return 0;
 }
 
-template <class T> static int set_variant(Ctx<T> &c, int gather, int graphs, int batch, ed_err *err)
+template <class T>
+static int set_variant(Ctx<T> &c, int gather, int graphs, int batch, int fused, ed_err *err)
 {
     if (gather && !c.contrib && dalloc(c, &c.contrib, 3 * (size_t)c.nrun * c.J, err))
         return -1;
-    if ((gather != 0) != c.gather || (batch != 0) != c.batch)
+    if ((gather != 0) != c.gather || (batch != 0) != c.batch || (fused != 0) != c.fused_decide)
         drop_graphs(c); // the captured kernels differ
     c.gather = gather != 0;
     c.graphs = graphs != 0;
     c.batch = batch != 0;
+    c.fused_decide = fused != 0;
     return 0;
 }
 
@@ -1040,7 +1056,8 @@ extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, e
 {
     *gp = nullptr;
     const char *ord = getenv("EDBENCH_GPU_ORDER"), *sc = getenv("EDBENCH_GPU_SCATTER"),
-               *gr = getenv("EDBENCH_GPU_GRAPHS"), *ba = getenv("EDBENCH_GPU_BATCH");
+               *gr = getenv("EDBENCH_GPU_GRAPHS"), *ba = getenv("EDBENCH_GPU_BATCH"),
+               *fu = getenv("EDBENCH_GPU_FUSED");
     if (ord && strcmp(ord, "mesh") && strcmp(ord, "morton"))
         return ed_errf(err, "EDBENCH_GPU_ORDER: unknown value '%s' (mesh or morton)", ord);
     if (sc && strcmp(sc, "atomic") && strcmp(sc, "gather"))
@@ -1049,11 +1066,13 @@ extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, e
         return ed_errf(err, "EDBENCH_GPU_GRAPHS: unknown value '%s' (0 or 1)", gr);
     if (ba && strcmp(ba, "0") && strcmp(ba, "1"))
         return ed_errf(err, "EDBENCH_GPU_BATCH: unknown value '%s' (0 or 1)", ba);
+    if (fu && strcmp(fu, "0") && strcmp(fu, "1"))
+        return ed_errf(err, "EDBENCH_GPU_FUSED: unknown value '%s' (0 or 1)", fu);
     ed_gpu *g = nullptr;
     if (ed_gpu_create_ordered(&g, sys, use_float, ord && !strcmp(ord, "mesh"), err))
         return -1;
     if (ed_gpu_configure(g, sc && !strcmp(sc, "gather"), gr ? atoi(gr) : 1, ba ? atoi(ba) : 0,
-                         err)) {
+                         fu ? atoi(fu) : 1, err)) {
         ed_gpu_destroy(g);
         return -1;
     }
@@ -1071,11 +1090,12 @@ extern "C" void ed_gpu_destroy(ed_gpu *g)
     free(g);
 }
 
-extern "C" int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, ed_err *err)
+extern "C" int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, int fused,
+                                ed_err *err)
 {
     if (g->b->use_float)
-        return set_variant(*static_cast<Ctx<float> *>(g->b), gather, graphs, batch, err);
-    return set_variant(*static_cast<Ctx<double> *>(g->b), gather, graphs, batch, err);
+        return set_variant(*static_cast<Ctx<float> *>(g->b), gather, graphs, batch, fused, err);
+    return set_variant(*static_cast<Ctx<double> *>(g->b), gather, graphs, batch, fused, err);
 }
 
 extern "C" int ed_gpu_upload_states(ed_gpu *g, double *const *x, double *const *xprev,
