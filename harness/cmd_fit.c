@@ -26,6 +26,9 @@ static void help(void)
     printf(
         "\noptions:\n"
         "  --lbfgs             L-BFGS (libLBFGS) instead of gradient descent\n"
+        "  --lbfgs-linesearch N\n"
+        "                      L-BFGS: evaluations per line search before a restart\n"
+        "                      (default 40 for exact methods, 10 for inexact ones)\n"
         "  --forward newton|chebyshev, --adjoint direct|chebyshev, --update gd|lbfgs\n"
         "                      override a part of the method\n"
         "  --A N, --B N        inner forward/adjoint iterations of inexact methods\n"
@@ -87,7 +90,7 @@ int cmd_fit(int argc, char **argv)
     const char *eta = NULL, *dual = NULL, *gamma = NULL, *kfile = NULL;
     int lbfgs = 0, force = 0;
     const char *device = NULL, *precision = NULL, *exact_solver = NULL;
-    int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1;
+    int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1, lbfgs_ls = -1;
     double dual_ratio = -1, time_limit = -1, target = -1, step0 = -1, ntol = -1, ctol = -1;
     double rho = -1, tau3_start = -1;
     const char *ipopt_hessian = NULL;
@@ -118,6 +121,7 @@ int cmd_fit(int argc, char **argv)
             ed_arg_double(&a, "--rho", &rho, 0.01, 0.999999) ||
             ed_arg_double(&a, "--tau3-start", &tau3_start, 1, 1e12) ||
             ed_arg_int(&a, "--tau3-every", &tau3_every, 1, 1 << 20) ||
+            ed_arg_int(&a, "--lbfgs-linesearch", &lbfgs_ls, 1, 1000) ||
             ed_arg_str(&a, "--k", &kfile))
             continue;
         const char *iopt = NULL, *wfx = NULL;
@@ -252,6 +256,8 @@ int cmd_fit(int argc, char **argv)
     o.threads = threads;
     if (step0 > 0)
         o.step0 = step0;
+    if (lbfgs_ls > 0)
+        o.lbfgs_linesearch = lbfgs_ls;
     if (ntol > 0)
         o.newton_tol = ntol;
     if (ctol > 0)

@@ -4,6 +4,7 @@
 # the dynamic loader and libc, so the host's glibc does not matter), and the
 # mesh cache (teddy mesh, skull image) so that nothing is meshed there.
 #   scripts/device_bundle.sh [TEDDY_TETS...]   -> .carry/bundle.tar.xz
+#   (BUNDLE_EXTRA_BINS: below)
 # On the GPU machine:  scripts/device_run.sh edbench ARGS...
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,6 +24,9 @@ done
 S=.carry/bundle
 rm -rf $S && mkdir -p $S/lib $S/bin $S/cache
 cp $B/edbench $B/test_gpu $S/bin/
+# BUNDLE_EXTRA_BINS="NAME=PATH ...": more builds to compare on the device
+# (e.g. edbench-minb6=build-device-minb6/edbench, -DED_TET_MIN_BLOCKS=6)
+for x in ${BUNDLE_EXTRA_BINS:-}; do cp "${x#*=}" "$S/bin/${x%%=*}"; done
 for exe in $S/bin/*; do
     ldd "$exe" | awk '/=>/ {print $3} /ld-linux/ {print $1}' | grep '^/' ; done | sort -u |
     while read -r lib; do cp -L "$lib" $S/lib/; done

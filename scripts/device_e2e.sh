@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Teddy end to end on the GPU machine (through the bundle,
-# scripts/device_bundle.sh): type2-inexact --device gpu fits of the full
-# teddy (20 samples) with a wall-clock budget of $E2E_TIME s (default 20)
-# that counts everything from the start (set-up, x(0), gamma's
+# scripts/device_bundle.sh): --device gpu fits of the full teddy (20
+# samples; .carry/teddy-data.tar.xz if carried) with a wall-clock budget
+# of $E2E_TIME s (default 20) that counts everything from the start (set-up, x(0), gamma's
 # pre-computation, the watchdog), the exact evaluations by Chebyshev on
 # the device (--exact-solver chebyshev). Runs $E2E_RUNS (default
 # "float:gd float:lbfgs"; PRECISION:gd|lbfgs[:METHOD[:CHEB_TOL]], METHOD
@@ -15,7 +15,13 @@ E="bash scripts/device_run.sh edbench"
 W=/tmp/edbench-layouts
 mkdir -p "$OUT" $W
 T0=$SECONDS
-[ -f $W/teddy-data/problem.json ] || $E generate teddy --samples 20 -o $W/teddy-data --force -q
+if [ ! -f $W/teddy-data/problem.json ]; then
+    if [ -f .carry/teddy-data.tar.xz ]; then
+        tar -C $W -xJf .carry/teddy-data.tar.xz
+    else
+        $E generate teddy --samples 20 -o $W/teddy-data --force -q
+    fi
+fi
 echo "teddy ready at $((SECONDS - T0)) s"
 for run in ${E2E_RUNS:-float:gd float:lbfgs}; do
     IFS=: read -r prec upd_name method tol <<<"$run"

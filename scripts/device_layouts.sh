@@ -9,7 +9,10 @@
 #          (full size, 20 samples) and the cube (162K tets, 3 samples)
 #          generated here otherwise), options
 #          $LAYOUT_ARGS (default "--outer 3"), for the skull
-#          $LAYOUT_SKULL_ARGS (2 outer iterations, 4 layouts);
+#          $LAYOUT_SKULL_ARGS (2 outer iterations, 4 layouts); NAME@BIN
+#          the same with the bundle's program BIN (BUNDLE_EXTRA_BINS of
+#          scripts/device_bundle.sh), into NAME-layouts-BIN.csv, options
+#          $LAYOUT_BIN_ARGS (default those of NAME);
 #   agree  the small-teddy CPU/GPU agreement (tests/emu_fit_gpu.sh,
 #          type2-inexact with gradient descent and with --lbfgs);
 #   exact  the same for type2-exact and type3-exact (solves to the
@@ -54,7 +57,7 @@ step_exact() {
 }
 
 step_problem() {
-    local p=$1 f=.carry/$1-data.tar.xz args
+    local p=$1 f=.carry/$1-data.tar.xz args bin=${2:-edbench} tag=${2:+-$2}
     if [ ! -f "$W/$p-data/problem.json" ]; then
         if [ -f "$f" ]; then
             tar -C $W -xJf "$f"
@@ -66,9 +69,11 @@ step_problem() {
     fi
     echo "$p dataset ready at $((SECONDS - T0)) s"
     args=${LAYOUT_ARGS:---outer 3}
+    [ -n "$tag" ] && args=${LAYOUT_BIN_ARGS:-$args}
     [ "$p" = skull ] && args=${LAYOUT_SKULL_ARGS:---outer 2 --layouts morton-atomic,morton-gather,morton-atomic-batch,morton-gather-batch}
     # shellcheck disable=SC2086
-    $E bench-gpu "$W/$p-data" -o "$OUT/$p-layouts.csv" $args 2>&1 | tee "$OUT/$p-layouts.log"
+    bash scripts/device_run.sh "$bin" bench-gpu "$W/$p-data" -o "$OUT/$p-layouts$tag.csv" $args 2>&1 |
+        tee "$OUT/$p-layouts$tag.log"
     echo "$p layouts done at $((SECONDS - T0)) s"
 }
 
@@ -115,6 +120,7 @@ for s in ${LAYOUT_STEPS:-test teddy agree exact skull fits ncu}; do
     case $s in
     test | agree | exact | fits | ncu) "step_$s" ;;
     teddy | cube | skull) step_problem "$s" ;;
+    teddy@* | cube@* | skull@*) step_problem "${s%@*}" "${s#*@}" ;;
     *) echo "device_layouts.sh: unknown step '$s'" >&2 ;;
     esac
 done

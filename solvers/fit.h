@@ -44,6 +44,7 @@ typedef struct {
     double tau3_start;   /* tau3 continuation: start at tau3 * tau3_start ... */
     int tau3_every;      /* ... and divide by 10 every tau3_every iterations */
     int lbfgs_m;
+    int lbfgs_linesearch; /* evaluations per L-BFGS line search; 0: 40 exact, 10 inexact */
     unsigned long seed;
     int device_gpu;  /* Chebyshev inner solves on the GPU (solvers/cuda/gpu.h) */
     int gpu_float;   /* GPU states and kernels in float */
@@ -51,6 +52,8 @@ typedef struct {
 } ed_fit_opts;
 
 ed_fit_opts ed_fit_defaults(const ed_method *m);
+/* The L-BFGS line search's evaluation cap that these options give. */
+int ed_fit_lbfgs_linesearch(const ed_fit_opts *o);
 
 /* One row of iterations.csv. obj_exact is NaN when not computed. */
 typedef struct {

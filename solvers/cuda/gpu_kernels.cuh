@@ -541,6 +541,13 @@ __device__ __forceinline__ void reduce_samples(SampleCtl *ctl, const DMesh<T> &m
     }
 }
 
+// Resident tet blocks per SM that the compiler must allow (it caps the
+// registers of k_tet_grad and k_tet_hvp to fit); 1 leaves it free. A build
+// option (-DED_TET_MIN_BLOCKS=N) for occupancy measurements.
+#ifndef ED_TET_MIN_BLOCKS
+#define ED_TET_MIN_BLOCKS 1
+#endif
+
 // Samples per block of the batched tet kernels (SJ > 1): the block loads its
 // tets' mesh data (indices, Bm, vol, k: 60 bytes per tet in float) once for
 // SJ samples instead of once per sample; the shared buffer co holds SJ x 12
@@ -556,7 +563,7 @@ template <class T> constexpr int tet_batch()
 //   E += stiff/2 |x_v - anchor|^2,  g_v += stiff (x_v - anchor).
 // An inverted tet sets the sample's `bad` (energy +inf, as on the CPU).
 template <class T, bool GATHER, int SJ>
-__global__ void __launch_bounds__(TPB_T)
+__global__ void __launch_bounds__(TPB_T, ED_TET_MIN_BLOCKS)
     k_tet_grad(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xr, VRef<T> gr, T *contrib,
                int nbt, int J, Decide dec)
 {
@@ -642,7 +649,7 @@ __global__ void __launch_bounds__(TPB_T)
 // g += H v, and 1/2 v.H v (per tet, summed in double) added to En, its
 // absolute value to Eabs. Springs: g_v += stiff v_v. Samples as k_tet_grad.
 template <class T, bool GATHER, int SJ>
-__global__ void __launch_bounds__(TPB_T)
+__global__ void __launch_bounds__(TPB_T, ED_TET_MIN_BLOCKS)
     k_tet_hvp(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xf, VRef<T> vr, VRef<T> gr,
               T *contrib, int nbt, int J, Decide dec)
 {

@@ -120,6 +120,17 @@ static int progress(void *inst, const lbfgsfloatval_t *k, const lbfgsfloatval_t 
     return 0;
 }
 
+/* Under an inexact method a line search that finds no decrease in a few
+ * halvings is mostly the inner solves' error (the trial's objective moves
+ * by more than t g.d): it stops after half the backtracks and L-BFGS
+ * restarts, instead of paying 40 evaluations. */
+int ed_fit_lbfgs_linesearch(const ed_fit_opts *o)
+{
+    if (o->lbfgs_linesearch > 0)
+        return o->lbfgs_linesearch;
+    return o->exact ? o->max_backtracks + 20 : o->max_backtracks / 2;
+}
+
 int fit_lbfgs(ed_fit_run *R)
 {
     ed_fit_state *fs = &R->fs;
@@ -158,7 +169,7 @@ int fit_lbfgs(ed_fit_run *R)
         p.m = o->lbfgs_m;
         p.epsilon = 1e-10;
         p.linesearch = LBFGS_LINESEARCH_BACKTRACKING_ARMIJO;
-        p.max_linesearch = o->max_backtracks + 20;
+        p.max_linesearch = ed_fit_lbfgs_linesearch(o);
         p.ftol = o->armijo;
         memcpy(kv, R->k, sizeof(double) * (size_t)nt);
         fs_checkpoint_restore(&c.acc, fs);
