@@ -58,6 +58,15 @@ for m in type1-exact type1-inexact type2-inexact; do
     ok test $? -eq 0
     ok check_run "$T/$m-lbfgs" 20
 done
+# the line-search cap by method (10 inexact, 40 exact) and by option
+lsc() { python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["options"]["lbfgs_linesearch"])' "$1/meta.json"; }
+ok test "$(lsc "$T/type2-inexact-lbfgs")" = 10
+ok test "$(lsc "$T/type1-exact-lbfgs")" = 40
+"$ED" fit "$T/c4" --method type2-inexact --lbfgs --lbfgs-linesearch 3 --iters 30 --P 5 \
+    -o "$T/ls3" -q
+ok test $? -eq 0
+ok check_run "$T/ls3" 20
+ok test "$(lsc "$T/ls3")" = 3
 
 # A = B = 2: the watchdog backtracks and grows A and B; no NaN is written
 "$ED" fit "$T/c4" --method type2-inexact --A 2 --B 2 --P 4 --iters 40 -o "$T/starved" -q

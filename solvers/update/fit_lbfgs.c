@@ -23,15 +23,44 @@ typedef struct {
     int budget_done;
     int tau3_changed;
     double floor_k;
+    /* libLBFGS works on u = k / scale (see lbfgs_scale); kbuf holds k */
+    double scale;
+    double *kbuf;
 } lbfgs_ctx;
 
-static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *k, lbfgsfloatval_t *g,
+/* libLBFGS's first trial step of a (re)start has unit length in its
+ * variables, whatever the units of k. Under an inexact method a step that
+ * changes some tets' k several times over is one that the warm-started
+ * inner solves cannot follow: the trial's inexact objective is then far
+ * from the exact one. With u = k / scale and
+ *   scale = 0.1 max|k| |g| / max|g|
+ * that first step changes k by at most 10 % of max|k|, as gradient
+ * descent's first step does; the later steps are unchanged, since L-BFGS
+ * rescales its initial Hessian by s.y / y.y. Exact methods keep scale 1. */
+static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g, int n)
+{
+    if (o->exact)
+        return 1.0;
+    double gm = 0, km = 0, g2 = 0;
+    for (int t = 0; t < n; t++) {
+        gm = fmax(gm, fabs(g[t]));
+        km = fmax(km, fabs(k[t]));
+        g2 += g[t] * g[t];
+    }
+    double s = 0.1 * km * sqrt(g2) / gm;
+    return gm > 0 && isfinite(s) && s > 0 ? s : 1.0;
+}
+
+static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloatval_t *g,
                                 const int n, const lbfgsfloatval_t step)
 {
     (void)step;
     lbfgs_ctx *c = inst;
     ed_fit_run *R = c->R;
     ed_fit_state *fs = &R->fs;
+    double *k = c->kbuf;
+    for (int t = 0; t < n; t++)
+        k[t] = c->scale * u[t];
     for (int t = 0; t < n; t++)
         if (!(k[t] >= c->floor_k)) {
             /* outside the physical range: reject this trial step */
@@ -56,6 +85,8 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *k, lbfgsfloat
             g[q] = 0;
         return INFINITY;
     }
+    for (int t = 0; t < n; t++)
+        g[t] *= c->scale; /* dC/du */
     return C;
 }
 
@@ -85,7 +116,7 @@ static double watchdog_check(lbfgs_ctx *c, char *event, size_t len)
     return ok ? Ce : NAN;
 }
 
-static int progress(void *inst, const lbfgsfloatval_t *k, const lbfgsfloatval_t *g,
+static int progress(void *inst, const lbfgsfloatval_t *u, const lbfgsfloatval_t *gu,
                     const lbfgsfloatval_t fx, const lbfgsfloatval_t xnorm,
                     const lbfgsfloatval_t gnorm, const lbfgsfloatval_t step, int n, int kk, int ls)
 {
@@ -98,8 +129,10 @@ static int progress(void *inst, const lbfgsfloatval_t *k, const lbfgsfloatval_t 
     const ed_fit_opts *o = R->o;
     /* the last evaluation was at the accepted point */
     fs_checkpoint_save(&c->acc, fs);
-    memcpy(R->k, k, sizeof(double) * (size_t)n);
-    memcpy(R->g, g, sizeof(double) * (size_t)n);
+    for (int t = 0; t < n; t++) {
+        R->k[t] = c->scale * u[t];
+        R->g[t] = gu[t] / c->scale;
+    }
     c->it++;
     char event[64] = "";
     /* tau3 continuation changes the objective: restart L-BFGS afterwards */
@@ -108,7 +141,8 @@ static int progress(void *inst, const lbfgsfloatval_t *k, const lbfgsfloatval_t 
     double obj_exact = o->exact ? fx : NAN;
     if (!o->exact && c->it - c->it_wd >= o->P)
         obj_exact = watchdog_check(c, event, sizeof event);
-    int stop = fit_emit_row(R, c->it, fx, obj_exact, g, step, step, ls > 0 ? ls - 1 : 0, event);
+    /* step: libLBFGS's, along its direction in u */
+    int stop = fit_emit_row(R, c->it, fx, obj_exact, R->g, step, step, ls > 0 ? ls - 1 : 0, event);
     fs->fwd_s = fs->adj_s = 0; /* per-iteration times, as under gradient descent */
     R->res->iters = c->it;
     if (stop || c->watchdog_failed || c->tau3_changed)
@@ -146,20 +180,23 @@ int fit_lbfgs(ed_fit_run *R)
     fs_checkpoint_save(&c.acc, fs);
     fs_checkpoint_save(&c.wd, fs);
     c.k_wd = malloc(sizeof(double) * (size_t)nt);
+    c.kbuf = malloc(sizeof(double) * (size_t)nt);
+    c.scale = 1.0;
     lbfgsfloatval_t *kv = lbfgs_malloc(nt);
-    if (!c.k_wd || !kv) {
+    if (!c.k_wd || !c.kbuf || !kv) {
         rc = ed_errf(R->err, "out of memory");
         goto done;
     }
     memcpy(c.k_wd, R->k, sizeof(double) * (size_t)nt);
-    if (!o->exact && o->gamma_auto) {
-        /* L-BFGS's line search uses the plain inexact objective; gamma is
-         * still estimated, for the record */
+    if (!o->exact) {
+        /* the gradient at the start, for lbfgs_scale; L-BFGS's line search
+         * uses the plain inexact objective, gamma is estimated for the record */
         if (fs_gradient(fs, R->k, R->g, R->err) < 0) {
             rc = -1;
             goto done;
         }
-        fit_estimate_gamma(R, 1e-3, 1.0, c.floor_k);
+        if (o->gamma_auto)
+            fit_estimate_gamma(R, 1e-3, 1.0, c.floor_k);
         fs_checkpoint_restore(&c.acc, fs);
     }
     int stalls = 0;
@@ -171,7 +208,11 @@ int fit_lbfgs(ed_fit_run *R)
         p.linesearch = LBFGS_LINESEARCH_BACKTRACKING_ARMIJO;
         p.max_linesearch = ed_fit_lbfgs_linesearch(o);
         p.ftol = o->armijo;
-        memcpy(kv, R->k, sizeof(double) * (size_t)nt);
+        /* R->g: the gradient at the last accepted point (after a long-range
+         * backtrack, at a point near R->k: it only sizes the first step) */
+        c.scale = lbfgs_scale(o, R->k, R->g, nt);
+        for (int t = 0; t < nt; t++)
+            kv[t] = R->k[t] / c.scale;
         fs_checkpoint_restore(&c.acc, fs);
         int it_before = c.it;
         lbfgsfloatval_t fx;
@@ -244,6 +285,7 @@ int fit_lbfgs(ed_fit_run *R)
 done:
     lbfgs_free(kv);
     free(c.k_wd);
+    free(c.kbuf);
     fs_checkpoint_free(&c.acc);
     fs_checkpoint_free(&c.wd);
     return rc;
