@@ -15,7 +15,7 @@ typedef struct {
     ed_fit_run *R;
     ed_fit_checkpoint acc; /* last accepted state (evaluations start here) */
     ed_fit_checkpoint wd;  /* watchdog checkpoint */
-    double *k_wd;
+    double *k_wd, *g_wd;   /* k and the gradient at the watchdog checkpoint */
     double misfit_wd;
     int it_wd;
     int it; /* global iteration count */
@@ -59,6 +59,15 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
     ed_fit_run *R = c->R;
     ed_fit_state *fs = &R->fs;
     double *k = c->kbuf;
+    if (c->budget_done || fit_budget_done(R, NAN)) {
+        /* the time limit passed inside a line search (whose evaluations
+         * do not reach the progress callback): end it; libLBFGS returns
+         * and the restart loop stops */
+        c->budget_done = 1;
+        for (int q = 0; q < n; q++)
+            g[q] = 0;
+        return INFINITY;
+    }
     for (int t = 0; t < n; t++)
         k[t] = c->scale * u[t];
     for (int t = 0; t < n; t++)
@@ -106,6 +115,7 @@ static double watchdog_check(lbfgs_ctx *c, char *event, size_t len)
         snprintf(event, len, "watchdog-pass");
         fs_checkpoint_save(&c->wd, fs);
         memcpy(c->k_wd, R->k, sizeof(double) * (size_t)fs->nt);
+        memcpy(c->g_wd, R->g, sizeof(double) * (size_t)fs->nt);
         c->misfit_wd = m;
         fit_mark_verified(R, R->k, m);
         c->it_wd = c->it;
@@ -180,10 +190,11 @@ int fit_lbfgs(ed_fit_run *R)
     fs_checkpoint_save(&c.acc, fs);
     fs_checkpoint_save(&c.wd, fs);
     c.k_wd = malloc(sizeof(double) * (size_t)nt);
+    c.g_wd = calloc((size_t)nt, sizeof(double));
     c.kbuf = malloc(sizeof(double) * (size_t)nt);
     c.scale = 1.0;
     lbfgsfloatval_t *kv = lbfgs_malloc(nt);
-    if (!c.k_wd || !c.kbuf || !kv) {
+    if (!c.k_wd || !c.g_wd || !c.kbuf || !kv) {
         rc = ed_errf(R->err, "out of memory");
         goto done;
     }
@@ -195,6 +206,7 @@ int fit_lbfgs(ed_fit_run *R)
             rc = -1;
             goto done;
         }
+        memcpy(c.g_wd, R->g, sizeof(double) * (size_t)nt);
         if (o->gamma_auto)
             fit_estimate_gamma(R, 1e-3, 1.0, c.floor_k);
         fs_checkpoint_restore(&c.acc, fs);
@@ -208,8 +220,8 @@ int fit_lbfgs(ed_fit_run *R)
         p.linesearch = LBFGS_LINESEARCH_BACKTRACKING_ARMIJO;
         p.max_linesearch = ed_fit_lbfgs_linesearch(o);
         p.ftol = o->armijo;
-        /* R->g: the gradient at the last accepted point (after a long-range
-         * backtrack, at a point near R->k: it only sizes the first step) */
+        /* R->g: the gradient at R->k (the last accepted point, or the
+         * watchdog checkpoint after a long-range backtrack) */
         c.scale = lbfgs_scale(o, R->k, R->g, nt);
         for (int t = 0; t < nt; t++)
             kv[t] = R->k[t] / c.scale;
@@ -253,6 +265,7 @@ int fit_lbfgs(ed_fit_run *R)
             fs_checkpoint_restore(&c.wd, fs);
             fs_checkpoint_save(&c.acc, fs);
             memcpy(R->k, c.k_wd, sizeof(double) * (size_t)nt);
+            memcpy(R->g, c.g_wd, sizeof(double) * (size_t)nt);
             if (fs->A >= o->A_max && fs->B >= o->B_max) {
                 snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
                          "watchdog: A and B at their caps without decrease");
@@ -285,6 +298,7 @@ int fit_lbfgs(ed_fit_run *R)
 done:
     lbfgs_free(kv);
     free(c.k_wd);
+    free(c.g_wd);
     free(c.kbuf);
     fs_checkpoint_free(&c.acc);
     fs_checkpoint_free(&c.wd);
