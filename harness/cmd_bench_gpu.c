@@ -24,18 +24,18 @@ typedef struct {
     int order_mesh, gather, graphs, batch, fused;
 } layout;
 
-/* "-unfused": the per-sample decision of each inner iteration in a kernel
- * of its own, for the cost of that launch */
+/* "-fused": the per-sample decision of each inner iteration in the last
+ * block of the iteration's last kernel instead of a kernel of its own */
 static const layout layouts[] = {
-    {"morton-atomic", 0, 0, 1, 0, 1},
-    {"morton-gather", 0, 1, 1, 0, 1},
-    {"mesh-atomic", 1, 0, 1, 0, 1},
-    {"mesh-gather", 1, 1, 1, 0, 1},
-    {"morton-atomic-plain", 0, 0, 0, 0, 1},
-    {"morton-atomic-batch", 0, 0, 1, 1, 1},
-    {"morton-gather-batch", 0, 1, 1, 1, 1},
-    {"morton-atomic-unfused", 0, 0, 1, 0, 0},
-    {"morton-atomic-batch-unfused", 0, 0, 1, 1, 0},
+    {"morton-atomic", 0, 0, 1, 0, 0},
+    {"morton-gather", 0, 1, 1, 0, 0},
+    {"mesh-atomic", 1, 0, 1, 0, 0},
+    {"mesh-gather", 1, 1, 1, 0, 0},
+    {"morton-atomic-plain", 0, 0, 0, 0, 0},
+    {"morton-atomic-batch", 0, 0, 1, 1, 0},
+    {"morton-gather-batch", 0, 1, 1, 1, 0},
+    {"morton-atomic-fused", 0, 0, 1, 0, 1},
+    {"morton-atomic-batch-fused", 0, 0, 1, 1, 1},
 };
 #define NLAYOUT (int)(sizeof layouts / sizeof layouts[0])
 
@@ -118,10 +118,10 @@ int cmd_bench_gpu(int argc, char **argv)
                 "    morton-atomic-batch  as morton-atomic, each tet block covering 4 samples\n"
                 "                         (2 in double) so that its mesh data is loaded once\n"
                 "    morton-gather-batch  the same with gather\n"
-                "    morton-atomic-unfused, morton-atomic-batch-unfused\n"
+                "    morton-atomic-fused, morton-atomic-batch-fused\n"
                 "                         as morton-atomic(-batch), with each inner iteration's\n"
-                "                         per-sample decision in a kernel of its own instead of\n"
-                "                         in the last block of the iteration's last kernel\n"
+                "                         per-sample decision in the last block of the\n"
+                "                         iteration's last kernel instead of a kernel of its own\n"
                 "  Appends nothing: FILE.csv is written anew, one row per variant as it is\n"
                 "  measured (bandwidth from the kernels' traffic model, mesh data counted\n"
                 "  per sample). Each row also gives its results' relative difference from\n"

@@ -513,7 +513,7 @@ static void bench(int res, const char *peak_name, double peak)
             int gather = variant == 1, graphs = variant != 2;
             ed_gpu *g = NULL;
             if (ed_gpu_create(&g, &sys, prec, &err) ||
-                ed_gpu_configure(g, gather, graphs, 0, 1, &err)) {
+                ed_gpu_configure(g, gather, graphs, 0, 0, &err)) {
                 printf("bench: %s\n", err.msg);
                 ed_gpu_destroy(g);
                 continue;
@@ -597,10 +597,10 @@ int main(void)
     for (int variant = 0; variant < 7; variant++) {
         /* 0: atomics + graphs, 1: gather + graphs, 2: atomics, plain launches,
          * 3: atomics + graphs with samples batched per tet block, 4: the same
-         * with gather; 5, 6: 0 and 4 with the per-sample decision in a kernel
-         * of its own instead of fused into the iteration's last kernel */
+         * with gather; 5, 6: 0 and 4 with the per-sample decision fused into
+         * the iteration's last kernel instead of a kernel of its own */
         const int gather = variant == 1 || variant == 4 || variant == 6,
-                  batch = variant == 3 || variant == 4 || variant == 6, fused = variant < 5;
+                  batch = variant == 3 || variant == 4 || variant == 6, fused = variant >= 5;
         for (int prec = 0; prec < 2; prec++) {
             if ((variant == 1 || variant == 2) && prec == 1)
                 continue;
@@ -614,7 +614,7 @@ int main(void)
             printf("-- %s, %s, %s%s%s\n", prec ? "float" : "double", gather ? "gather" : "atomics",
                    variant == 2 ? "plain launches" : "graphs",
                    batch ? ", samples batched per tet block" : "",
-                   fused ? "" : ", decision in its own kernel");
+                   fused ? ", decision fused into the last kernel" : "");
             compare(&sys, g, prec ? &tf : &td, k1, k2, k3, &cp, A, B);
             if (prec == 0)
                 compare_tol(&sys, g, k1, k2, &cp, "double");

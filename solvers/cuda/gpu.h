@@ -40,7 +40,7 @@ typedef struct ed_gpu ed_gpu;
  * inputs and outputs stay in the mesh's numbering.
  * The environment variables EDBENCH_GPU_ORDER (morton|mesh: keep the
  * mesh's numbering), EDBENCH_GPU_SCATTER (atomic|gather) and
- * EDBENCH_GPU_GRAPHS (0|1), EDBENCH_GPU_BATCH (0|1), EDBENCH_GPU_FUSED (1|0)
+ * EDBENCH_GPU_GRAPHS (0|1), EDBENCH_GPU_BATCH (0|1), EDBENCH_GPU_FUSED (0|1)
  * preset the layout and ed_gpu_configure; another
  * value is an error. */
 int ed_gpu_create(ed_gpu **g, const ed_system *sys, int use_float, ed_err *err);

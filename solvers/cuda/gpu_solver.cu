@@ -141,7 +141,7 @@ template <class T> struct Ctx : Base {
     double *fnorm = nullptr;  // |f_ext| per sample (ed_system's fext_norm)
     int *nact = nullptr;      // with a tolerance: samples still iterating (k_active)
     unsigned *dcnt = nullptr; // per grid row: blocks finished (decide_if_last), 0 between launches
-    int fused_decide = 1;     // the decision inside the iteration's last kernel
+    int fused_decide = 0;     // the decision inside the iteration's last kernel
     // pinned host staging
     Params *h_prm = nullptr;
     T *h_k = nullptr;
@@ -346,8 +346,8 @@ static int tet_pass(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, Deci
 
 // One inner iteration for all samples (mode 0 forward, 1 adjoint): the
 // step (k_vec), the tet pass, with a tolerance |g|^2 (k_res2), and the
-// per-sample decision, fused into the last of these kernels unless
-// c.fused_decide is 0 (EDBENCH_GPU_FUSED_DECIDE=0: its own launch).
+// per-sample decision: its own launch, or with c.fused_decide
+// (EDBENCH_GPU_FUSED=1) fused into the last of these kernels.
 template <class T> static int iteration(Ctx<T> &c, int mode, ed_err *err)
 {
     typedef Traffic<T> Tr;
@@ -1072,7 +1072,7 @@ extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, e
     if (ed_gpu_create_ordered(&g, sys, use_float, ord && !strcmp(ord, "mesh"), err))
         return -1;
     if (ed_gpu_configure(g, sc && !strcmp(sc, "gather"), gr ? atoi(gr) : 1, ba ? atoi(ba) : 0,
-                         fu ? atoi(fu) : 1, err)) {
+                         fu ? atoi(fu) : 0, err)) {
         ed_gpu_destroy(g);
         return -1;
     }
