@@ -28,7 +28,7 @@ static void help(void)
         "  --lbfgs             L-BFGS (libLBFGS) instead of gradient descent\n"
         "  --lbfgs-linesearch N\n"
         "                      L-BFGS: evaluations per line search before a restart\n"
-        "                      (default 40 for exact methods, 10 for inexact ones)\n"
+        "                      (default 10 for inexact Chebyshev forwards, else 40)\n"
         "  --forward newton|chebyshev, --adjoint direct|chebyshev, --update gd|lbfgs\n"
         "                      override a part of the method\n"
         "  --A N, --B N        inner forward/adjoint iterations of inexact methods\n"

@@ -58,10 +58,11 @@ for m in type1-exact type1-inexact type2-inexact; do
     ok test $? -eq 0
     ok check_run "$T/$m-lbfgs" 20
 done
-# the line-search cap by method (10 inexact, 40 exact) and by option
+# the line-search cap by method (10 inexact Chebyshev, 40 otherwise) and by option
 lsc() { python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["options"]["lbfgs_linesearch"])' "$1/meta.json"; }
 ok test "$(lsc "$T/type2-inexact-lbfgs")" = 10
 ok test "$(lsc "$T/type1-exact-lbfgs")" = 40
+ok test "$(lsc "$T/type1-inexact-lbfgs")" = 40
 "$ED" fit "$T/c4" --method type2-inexact --lbfgs --lbfgs-linesearch 3 --iters 30 --P 5 \
     -o "$T/ls3" -q
 ok test $? -eq 0

@@ -40,11 +40,13 @@ typedef struct {
  * iteration if that is less (near convergence a restart's first step
  * would otherwise need more halvings than the line search allows). The
  * later steps are unchanged, since L-BFGS rescales its initial Hessian by
- * s.y / y.y. Exact methods keep scale 1. */
+ * s.y / y.y. Exact methods and Newton forwards keep scale 1: A Newton steps
+ * from a warm start do follow a large step (and on the small teddy
+ * type1-inexact --lbfgs did worse with the scale). */
 static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g, int n,
                           double dk_last)
 {
-    if (o->exact)
+    if (o->exact || o->forward == ED_FWD_NEWTON)
         return 1.0;
     double gm = 0, km = 0, g2 = 0;
     for (int t = 0; t < n; t++) {
@@ -176,15 +178,16 @@ static int progress(void *inst, const lbfgsfloatval_t *u, const lbfgsfloatval_t 
     return 0;
 }
 
-/* Under an inexact method a line search that finds no decrease in a few
- * halvings is mostly the inner solves' error (the trial's objective moves
- * by more than t g.d): it stops after half the backtracks and L-BFGS
- * restarts, instead of paying 40 evaluations. */
+/* Under an inexact Chebyshev forward a line search that finds no decrease
+ * in a few halvings is mostly the inner solves' error (the trial's
+ * objective moves by more than t g.d): it stops after half the backtracks
+ * and L-BFGS restarts, instead of paying 40 evaluations. Newton forwards
+ * (type1-inexact) keep 40, as exact methods do. */
 int ed_fit_lbfgs_linesearch(const ed_fit_opts *o)
 {
     if (o->lbfgs_linesearch > 0)
         return o->lbfgs_linesearch;
-    return o->exact ? o->max_backtracks + 20 : o->max_backtracks / 2;
+    return o->exact || o->forward == ED_FWD_NEWTON ? o->max_backtracks + 20 : o->max_backtracks / 2;
 }
 
 int fit_lbfgs(ed_fit_run *R)
