@@ -26,7 +26,6 @@ typedef struct {
     /* libLBFGS works on u = k / scale (see lbfgs_scale); kbuf holds k */
     double scale;
     double *kbuf;
-    double dk_last; /* max |change of k| of the last accepted iteration, 0: none yet */
 } lbfgs_ctx;
 
 /* libLBFGS's first trial step of a (re)start has unit length in its
@@ -34,17 +33,14 @@ typedef struct {
  * changes some tets' k several times over is one that the warm-started
  * inner solves cannot follow: the trial's inexact objective is then far
  * from the exact one. With u = k / scale and
- *   scale = D |g| / max|g|
- * that first step changes k by at most D: 10 % of max|k| (gradient
- * descent's first step), or twice the largest change of the last accepted
- * iteration if that is less (near convergence a restart's first step
- * would otherwise need more halvings than the line search allows). The
- * later steps are unchanged, since L-BFGS rescales its initial Hessian by
- * s.y / y.y. Exact methods and Newton forwards keep scale 1: A Newton steps
- * from a warm start do follow a large step (and on the small teddy
- * type1-inexact --lbfgs did worse with the scale). */
-static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g, int n,
-                          double dk_last)
+ *   scale = 0.1 max|k| |g| / max|g|
+ * that first step changes k by at most 10 % of max|k|, as gradient
+ * descent's first step does. The later steps are unchanged, since L-BFGS
+ * rescales its initial Hessian by s.y / y.y. Exact methods and Newton
+ * forwards keep scale 1: A Newton steps from a warm start do follow a
+ * large step (and on the small teddy type1-inexact --lbfgs did worse with
+ * the scale). */
+static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g, int n)
 {
     if (o->exact || o->forward == ED_FWD_NEWTON)
         return 1.0;
@@ -54,10 +50,7 @@ static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g
         km = fmax(km, fabs(k[t]));
         g2 += g[t] * g[t];
     }
-    double D = 0.1 * km;
-    if (dk_last > 0 && 2 * dk_last < D)
-        D = 2 * dk_last;
-    double s = D * sqrt(g2) / gm;
+    double s = 0.1 * km * sqrt(g2) / gm;
     return gm > 0 && isfinite(s) && s > 0 ? s : 1.0;
 }
 
@@ -149,14 +142,10 @@ static int progress(void *inst, const lbfgsfloatval_t *u, const lbfgsfloatval_t 
     const ed_fit_opts *o = R->o;
     /* the last evaluation was at the accepted point */
     fs_checkpoint_save(&c->acc, fs);
-    double dk = 0;
     for (int t = 0; t < n; t++) {
-        double kn = c->scale * u[t];
-        dk = fmax(dk, fabs(kn - R->k[t]));
-        R->k[t] = kn;
+        R->k[t] = c->scale * u[t];
         R->g[t] = gu[t] / c->scale;
     }
-    c->dk_last = dk;
     c->it++;
     char event[64] = "";
     /* tau3 continuation changes the objective: restart L-BFGS afterwards */
@@ -236,7 +225,7 @@ int fit_lbfgs(ed_fit_run *R)
         p.ftol = o->armijo;
         /* R->g: the gradient at R->k (the last accepted point, or the
          * watchdog checkpoint after a long-range backtrack) */
-        c.scale = lbfgs_scale(o, R->k, R->g, nt, c.dk_last);
+        c.scale = lbfgs_scale(o, R->k, R->g, nt);
         /* libLBFGS stops at |g_u| / max(1, |u|) < epsilon, which is
          * scale^2 |g| / |k| in k: the same test on k (for |k| >= 1) */
         p.epsilon = 1e-10 * c.scale * c.scale;
