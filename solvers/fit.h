@@ -44,7 +44,8 @@ typedef struct {
     double tau3_start;   /* tau3 continuation: start at tau3 * tau3_start ... */
     int tau3_every;      /* ... and divide by 10 every tau3_every iterations */
     int lbfgs_m;
-    int lbfgs_linesearch; /* evaluations per L-BFGS line search; 0: 40 exact, 10 inexact */
+    int lbfgs_linesearch; /* evaluations per L-BFGS line search; 0: by method
+                             (ed_fit_lbfgs_linesearch) */
     unsigned long seed;
     int device_gpu;  /* Chebyshev inner solves on the GPU (solvers/cuda/gpu.h) */
     int gpu_float;   /* GPU states and kernels in float */

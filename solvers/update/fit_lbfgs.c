@@ -28,6 +28,14 @@ typedef struct {
     double *kbuf;
 } lbfgs_ctx;
 
+/* The methods whose forward is A Chebyshev iterations (type2-inexact,
+ * type3-inexact): the first-step scale and the short line search below
+ * apply to them only. */
+static int inexact_chebyshev(const ed_fit_opts *o)
+{
+    return !o->exact && o->forward != ED_FWD_NEWTON;
+}
+
 /* libLBFGS's first trial step of a (re)start has unit length in its
  * variables, whatever the units of k. Under an inexact method a step that
  * changes some tets' k several times over is one that the warm-started
@@ -42,7 +50,7 @@ typedef struct {
  * the scale). */
 static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g, int n)
 {
-    if (o->exact || o->forward == ED_FWD_NEWTON)
+    if (!inexact_chebyshev(o))
         return 1.0;
     double gm = 0, km = 0, g2 = 0;
     for (int t = 0; t < n; t++) {
@@ -176,7 +184,7 @@ int ed_fit_lbfgs_linesearch(const ed_fit_opts *o)
 {
     if (o->lbfgs_linesearch > 0)
         return o->lbfgs_linesearch;
-    return o->exact || o->forward == ED_FWD_NEWTON ? o->max_backtracks + 20 : o->max_backtracks / 2;
+    return inexact_chebyshev(o) ? o->max_backtracks / 2 : o->max_backtracks + 20;
 }
 
 int fit_lbfgs(ed_fit_run *R)
