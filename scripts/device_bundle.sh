@@ -25,7 +25,7 @@ S=.carry/bundle
 rm -rf $S && mkdir -p $S/lib $S/bin $S/cache
 cp $B/edbench $B/test_gpu $S/bin/
 # BUNDLE_EXTRA_BINS="NAME=PATH ...": more builds to compare on the device
-# (e.g. edbench-minb6=build-device-minb6/edbench, -DED_TET_MIN_BLOCKS=6)
+# (e.g. edbench-minb8=build-device-minb8/edbench, -DED_TET_GRAD_MIN_BLOCKS_FLOAT=8)
 for x in ${BUNDLE_EXTRA_BINS:-}; do cp "${x#*=}" "$S/bin/${x%%=*}"; done
 for exe in $S/bin/*; do
     ldd "$exe" | awk '/=>/ {print $3} /ld-linux/ {print $1}' | grep '^/' ; done | sort -u |

@@ -73,8 +73,9 @@ __device__ __forceinline__ void block_sync()
 }
 enum { A_DD = 0, A_NUM, A_DEN, A_RES2, A_MIS, A_RN2 };
 
-// Per-sample scalars of the inner iteration, in device memory.
-struct SampleCtl {
+// Per-sample scalars of the inner iteration, in device memory. 16-byte
+// aligned so that the decision loads and stores it in 16-byte words.
+struct alignas(16) SampleCtl {
     double E;     // energy (forward) / quadratic Q (adjoint) at the accepted iterate
     double En;    // accumulator: the same at the new iterate
     double Eabs;  // accumulator: sum of |terms| of En (noise level, float adjoint)
@@ -93,6 +94,7 @@ struct SampleCtl {
     int slot[5];  // S_XC, S_XP, S_XN (slots of P3), S_GC, S_GN (slots of P2)
 };
 enum { S_XC = 0, S_XP, S_XN, S_GC, S_GN };
+static_assert(sizeof(SampleCtl) % 16 == 0, "SampleCtl is copied in 16-byte words");
 
 // Parameters of one call, in device memory (so that CUDA graphs stay valid).
 struct Params {
@@ -291,17 +293,48 @@ __device__ __forceinline__ void begin_iter(SampleCtl *c, const Params *p)
 // if !(E_new <= E + ED_CHEB_RISE_TOL |E|) undo the step, restart the acceleration and
 // alpha *= 0.7 (stop after 50 + iters/4 resets); else accept it, and with a
 // tolerance stop once the accepted iterate's |g| / bn <= tol (k_res2 summed
-// |g|^2 into acc[A_RES2]). The accumulators that other blocks of the same
-// launch added to (En, Eabs, bad, acc) are read past L1 (__ldcg), so that
-// the fused variant (decide_if_last) sees their final values.
-__device__ __forceinline__ void decide_sample(SampleCtl *c, const Params *p, double *acc, int j)
+// |g|^2 into acc[A_RES2]). One thread per sample runs it, so its cost is
+// the latency of its memory round trips: the control block, the
+// parameters and the residual are loaded at once into registers (past L1,
+// __ldcg, so that the fused variant, decide_if_last, sees what other
+// blocks of the same launch added to En, Eabs, bad and acc), and the
+// block is stored back at once.
+__device__ __forceinline__ SampleCtl load_ctl(const SampleCtl *c)
 {
-    if (c->done)
+    union {
+        SampleCtl s;
+        int4 w[sizeof(SampleCtl) / 16];
+    } u;
+    const int4 *src = reinterpret_cast<const int4 *>(c);
+#pragma unroll
+    for (int i = 0; i < (int)(sizeof(SampleCtl) / 16); i++)
+        u.w[i] = __ldcg(src + i);
+    return u.s;
+}
+__device__ __forceinline__ void store_ctl(SampleCtl *c, const SampleCtl &s)
+{
+    union {
+        SampleCtl s;
+        int4 w[sizeof(SampleCtl) / 16];
+    } u;
+    u.s = s;
+    int4 *dst = reinterpret_cast<int4 *>(c);
+#pragma unroll
+    for (int i = 0; i < (int)(sizeof(SampleCtl) / 16); i++)
+        dst[i] = u.w[i];
+}
+__device__ __forceinline__ void decide_sample(SampleCtl *cg, const Params *pg, double *acc, int j)
+{
+    SampleCtl s = load_ctl(cg);
+    const Params p = *pg; /* constant during a call: plain loads */
+    const double res2 = p.tol > 0 ? __ldcg(&acc[j * NACC + A_RES2]) : 0.0;
+    if (s.done)
         return;
-    double En = __ldcg(&c->bad) ? INFINITY : __ldcg(&c->En);
-    double lim = __dadd_rn(c->E, __dmul_rn(p->tol_rel, fabs(c->E)));
-    if (p->tol_noise > 0)
-        lim += p->tol_noise * __ldcg(&c->Eabs);
+    SampleCtl *c = &s;
+    double En = c->bad ? INFINITY : c->En;
+    double lim = __dadd_rn(c->E, __dmul_rn(p.tol_rel, fabs(c->E)));
+    if (p.tol_noise > 0)
+        lim += p.tol_noise * c->Eabs;
     c->iters++;
     if (!(En <= lim)) {
         c->resets++;
@@ -309,7 +342,7 @@ __device__ __forceinline__ void decide_sample(SampleCtl *c, const Params *p, dou
         c->accel = 0;
         c->omega = 1.0;
         c->slot[S_XP] = c->slot[S_XC];
-        if (c->resets > p->limit)
+        if (c->resets > p.limit)
             c->done = 1;
     } else {
         int xc = c->slot[S_XC], xn = c->slot[S_XN];
@@ -320,14 +353,15 @@ __device__ __forceinline__ void decide_sample(SampleCtl *c, const Params *p, dou
         c->slot[S_GC] = c->slot[S_GN];
         c->slot[S_GN] = gc;
         c->E = En;
-        if (p->tol > 0 && sqrt(__ldcg(&acc[j * NACC + A_RES2])) / c->bn <= p->tol)
+        if (p.tol > 0 && sqrt(res2) / c->bn <= p.tol)
             c->done = 1;
     }
-    if (p->tol > 0)
+    if (p.tol > 0)
         acc[j * NACC + A_RES2] = 0;
-    next_omega(c, p);
+    next_omega(c, &p);
     c->En = c->Eabs = 0;
     c->bad = 0;
+    store_ctl(cg, s);
 }
 
 // The decision as its own launch, after the iteration's last kernel.
@@ -542,11 +576,27 @@ __device__ __forceinline__ void reduce_samples(SampleCtl *ctl, const DMesh<T> &m
 }
 
 // Resident tet blocks per SM that the compiler must allow (it caps the
-// registers of k_tet_grad and k_tet_hvp to fit); 1 leaves it free. A build
-// option (-DED_TET_MIN_BLOCKS=N) for occupancy measurements.
-#ifndef ED_TET_MIN_BLOCKS
-#define ED_TET_MIN_BLOCKS 1
+// registers of k_tet_grad and k_tet_hvp to fit), per kernel and precision;
+// 1 leaves it free. Float: 6 blocks of 128 threads cap both at 80
+// registers, which they fit without spilling (the Hessian product takes 96
+// when free, so 5 blocks); double stays free, since its kernels spill at
+// that cap. Build options (-DED_TET_GRAD_MIN_BLOCKS_FLOAT=N, _HVP_, and
+// ED_TET_MIN_BLOCKS_DOUBLE) for occupancy measurements.
+#ifndef ED_TET_GRAD_MIN_BLOCKS_FLOAT
+#define ED_TET_GRAD_MIN_BLOCKS_FLOAT 6
 #endif
+#ifndef ED_TET_HVP_MIN_BLOCKS_FLOAT
+#define ED_TET_HVP_MIN_BLOCKS_FLOAT 6
+#endif
+#ifndef ED_TET_MIN_BLOCKS_DOUBLE
+#define ED_TET_MIN_BLOCKS_DOUBLE 1
+#endif
+template <class T, bool HVP> constexpr int tet_min_blocks()
+{
+    return sizeof(T) != sizeof(float) ? ED_TET_MIN_BLOCKS_DOUBLE
+           : HVP                      ? ED_TET_HVP_MIN_BLOCKS_FLOAT
+                                      : ED_TET_GRAD_MIN_BLOCKS_FLOAT;
+}
 
 // Samples per block of the batched tet kernels (SJ > 1): the block loads its
 // tets' mesh data (indices, Bm, vol, k: 60 bytes per tet in float) once for
@@ -563,7 +613,7 @@ template <class T> constexpr int tet_batch()
 //   E += stiff/2 |x_v - anchor|^2,  g_v += stiff (x_v - anchor).
 // An inverted tet sets the sample's `bad` (energy +inf, as on the CPU).
 template <class T, bool GATHER, int SJ>
-__global__ void __launch_bounds__(TPB_T, ED_TET_MIN_BLOCKS)
+__global__ void __launch_bounds__(TPB_T, tet_min_blocks<T, false>())
     k_tet_grad(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xr, VRef<T> gr, T *contrib,
                int nbt, int J, Decide dec)
 {
@@ -649,7 +699,7 @@ __global__ void __launch_bounds__(TPB_T, ED_TET_MIN_BLOCKS)
 // g += H v, and 1/2 v.H v (per tet, summed in double) added to En, its
 // absolute value to Eabs. Springs: g_v += stiff v_v. Samples as k_tet_grad.
 template <class T, bool GATHER, int SJ>
-__global__ void __launch_bounds__(TPB_T, ED_TET_MIN_BLOCKS)
+__global__ void __launch_bounds__(TPB_T, tet_min_blocks<T, true>())
     k_tet_hvp(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xf, VRef<T> vr, VRef<T> gr,
               T *contrib, int nbt, int J, Decide dec)
 {
