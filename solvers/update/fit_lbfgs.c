@@ -41,14 +41,21 @@ static int inexact_chebyshev(const ed_fit_opts *o)
  * changes some tets' k several times over is one that the warm-started
  * inner solves cannot follow: the trial's inexact objective is then far
  * from the exact one. With u = k / scale and
- *   scale = 0.1 max|k| |g| / max|g|
- * that first step changes k by at most 10 % of max|k|, as gradient
- * descent's first step does. The later steps are unchanged, since L-BFGS
- * rescales its initial Hessian by s.y / y.y. Exact methods and Newton
- * forwards keep scale 1: A Newton steps from a warm start do follow a
- * large step (and on the small teddy type1-inexact --lbfgs did worse with
- * the scale). */
-static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g, int n)
+ *   scale = frac max|k| |g| / max|g|
+ * that first step changes k by at most frac max|k|. frac starts at 0.1,
+ * as gradient descent's first step. A restart that makes no progress
+ * divides it by 10 for the next one (down to 1e-6), and one with progress
+ * multiplies it by 10 (up to 0.1): near a minimum the line search's 10
+ * halvings from a 10 % step do not reach an acceptable one, and every
+ * restart from the same point would fail the same way (type3-inexact
+ * --lbfgs on the small teddy stayed at iteration 161 from 1,135 s until it
+ * was stopped at 2,190 s, while the watchdog's backtracks doubled A up to
+ * 8192). The later steps do not depend on the scale, since L-BFGS rescales
+ * its initial Hessian by s.y / y.y. Exact methods and Newton forwards keep
+ * scale 1: A Newton steps from a warm start do follow a large step (and on
+ * the small teddy type1-inexact --lbfgs did worse with the scale). */
+static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g, int n,
+                          double frac)
 {
     if (!inexact_chebyshev(o))
         return 1.0;
@@ -58,7 +65,7 @@ static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g
         km = fmax(km, fabs(k[t]));
         g2 += g[t] * g[t];
     }
-    double s = 0.1 * km * sqrt(g2) / gm;
+    double s = frac * km * sqrt(g2) / gm;
     return gm > 0 && isfinite(s) && s > 0 ? s : 1.0;
 }
 
@@ -224,6 +231,7 @@ int fit_lbfgs(ed_fit_run *R)
         fs_checkpoint_restore(&c.acc, fs);
     }
     int stalls = 0;
+    double frac = 0.1; /* lbfgs_scale's first step, as a fraction of max|k| */
     while (!c.budget_done && !R->stop_requested && c.it < o->iters) {
         lbfgs_parameter_t p;
         lbfgs_parameter_init(&p);
@@ -233,7 +241,7 @@ int fit_lbfgs(ed_fit_run *R)
         p.ftol = o->armijo;
         /* R->g: the gradient at R->k (the last accepted point, or the
          * watchdog checkpoint after a long-range backtrack) */
-        c.scale = lbfgs_scale(o, R->k, R->g, nt);
+        c.scale = lbfgs_scale(o, R->k, R->g, nt, frac);
         /* libLBFGS stops at |g_u| / max(1, |u|) < epsilon, which is
          * scale^2 |g| / |k| in k: the same test on k (for |k| >= 1) */
         p.epsilon = 1e-10 * c.scale * c.scale;
@@ -260,6 +268,7 @@ int fit_lbfgs(ed_fit_run *R)
             break;
         }
         int progress_made = c.it > it_before;
+        frac = progress_made ? fmin(frac * 10, 0.1) : fmax(frac * 0.1, 1e-6);
         if (!o->exact && !c.watchdog_failed && c.it > c.it_wd && R->have_pending) {
             /* A line search that found no decrease under an inexact method
              * mostly means that the inexact objective has drifted from the
