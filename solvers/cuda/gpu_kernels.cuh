@@ -299,28 +299,26 @@ __device__ __forceinline__ void begin_iter(SampleCtl *c, const Params *p)
 // __ldcg, so that the fused variant, decide_if_last, sees what other
 // blocks of the same launch added to En, Eabs, bad and acc), and the
 // block is stored back at once.
+union CtlWords {
+    SampleCtl s;
+    int4 w[sizeof(SampleCtl) / 16];
+};
 __device__ __forceinline__ SampleCtl load_ctl(const SampleCtl *c)
 {
-    union {
-        SampleCtl s;
-        int4 w[sizeof(SampleCtl) / 16];
-    } u;
+    CtlWords u;
     const int4 *src = reinterpret_cast<const int4 *>(c);
 #pragma unroll
-    for (int i = 0; i < (int)(sizeof(SampleCtl) / 16); i++)
+    for (int i = 0; i < (int)(sizeof u.w / sizeof u.w[0]); i++)
         u.w[i] = __ldcg(src + i);
     return u.s;
 }
 __device__ __forceinline__ void store_ctl(SampleCtl *c, const SampleCtl &s)
 {
-    union {
-        SampleCtl s;
-        int4 w[sizeof(SampleCtl) / 16];
-    } u;
+    CtlWords u;
     u.s = s;
     int4 *dst = reinterpret_cast<int4 *>(c);
 #pragma unroll
-    for (int i = 0; i < (int)(sizeof(SampleCtl) / 16); i++)
+    for (int i = 0; i < (int)(sizeof u.w / sizeof u.w[0]); i++)
         dst[i] = u.w[i];
 }
 __device__ __forceinline__ void decide_sample(SampleCtl *cg, const Params *pg, double *acc, int j)
