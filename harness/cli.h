@@ -40,5 +40,6 @@ int cmd_plot(int argc, char **argv);
 int cmd_diagnose(int argc, char **argv);
 int cmd_loop(int argc, char **argv);
 int cmd_bench_gpu(int argc, char **argv);
+int cmd_compare(int argc, char **argv);
 
 #endif

@@ -19,6 +19,7 @@ static const char *usage =
     "  gradcheck DIR          Taylor test of the adjoint gradient\n"
     "  fit DIR --method M -o RUN  fit the parameters (see 'edbench fit --help')\n"
     "  plot RUN... -o FILE.png|pdf|svg  convergence figure (objective vs time and iteration)\n"
+    "  compare REF RUN...     distance of each fit's final k from REF's (the paper's Fig. 4)\n"
     "  diagnose RUN           read a fit's residual: which effect does the model lack?\n"
     "  loop DIR --method M -o OUT  fit, diagnose, add the effect, refit (docs/effects.md)\n"
     "  bench-gpu DIR -o FILE.csv   time the GPU inner solvers per memory layout\n"
@@ -83,6 +84,8 @@ static int run_command(const char *c, int argc, char **argv)
         return cmd_loop(argc - 1, argv + 1);
     if (strcmp(c, "gradcheck") == 0)
         return cmd_gradcheck(argc - 1, argv + 1);
+    if (strcmp(c, "compare") == 0)
+        return cmd_compare(argc - 1, argv + 1);
     if (strcmp(c, "bench-gpu") == 0)
         return cmd_bench_gpu(argc - 1, argv + 1);
     fprintf(stderr, "edbench: unknown command '%s' (see 'edbench --help')\n", c);

@@ -94,6 +94,32 @@ a,b=rd('$T/c3gd/k.txt'),rd('$T/c3lb/k.txt')
 d=math.sqrt(sum((x-y)**2 for x,y in zip(a,b)))/math.sqrt(sum(y*y for y in b))
 print('GD vs L-BFGS k: relative difference %.2e' % d)
 sys.exit(0 if d < 1e-4 else 1)"
+# compare (the paper's Fig. 4 check): its distance and objective ratio are
+# those of the two runs' files; a run with another number of tets is
+# refused, with nothing on stdout
+"$ED" compare "$T/c3lb" "$T/c3gd" "$T/c3lb" --json >"$T/cmp.json"
+ok python3 - "$T" <<'PY'
+import json, math, sys
+t = sys.argv[1]
+rd = lambda p: [float(l) for l in open(p) if not l.startswith('#')]
+a, b = rd(t + '/c3gd/k.txt'), rd(t + '/c3lb/k.txt')
+d = math.sqrt(sum((x - y) ** 2 for x, y in zip(a, b))) / math.sqrt(sum(y * y for y in b))
+c = json.load(open(t + '/cmp.json'))
+s = [json.load(open(t + r + '/summary.json')) for r in ('/c3gd', '/c3lb')]
+gd, same = c['runs']
+ok = (abs(gd['dist'] - d) <= 1e-9 * max(d, 1e-12) and same['dist'] == 0 and same['within_tol']
+      and gd['within_tol'] == (d <= 0.1) and gd['method'] == 'type1-exact'
+      and same['method'] == 'type1-exact+lbfgs'
+      and abs(gd['obj_ratio'] - s[0]['obj_exact_final'] / s[1]['obj_exact_final']) <= 1e-9 * gd['obj_ratio'])
+print('compare: dist %.3e (files %.3e), objective ratio %.6f' % (gd['dist'], d, gd['obj_ratio']))
+sys.exit(0 if ok else 1)
+PY
+mkdir "$T/short" && cp "$T/c3gd/summary.json" "$T/short/" && head -n 4 "$T/c3gd/k.txt" >"$T/short/k.txt"
+"$ED" compare "$T/c3lb" "$T/short" >"$T/cmp.out" 2>"$T/err"
+ok test $? -eq 1
+ok test ! -s "$T/cmp.out"
+ok test "$(wc -l <"$T/err")" -eq 1
+ok grep -q "expected one per tet" "$T/err"
 
 # refusals: one line, status 2
 refuse() {
