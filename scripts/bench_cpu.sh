@@ -16,7 +16,8 @@
 #   <method>/                   one run folder per method (meta.json, iterations.csv, ...)
 #   <method>.log                the fit's progress output
 #   convergence.png, .pdf       objective against time and iteration (edbench plot)
-#   table.md, table.csv         iterations, time to target, final k_rel_err, final objective
+#   table.md, table.csv         iterations, time to target, final k_rel_err, final objective,
+#                               final k's distance from type1-exact --lbfgs's (compare.json)
 #
 # The target is 1.1 x the final exact objective of type1-exact --lbfgs; a
 # method's time to target is the first time_s in its iterations.csv at which
@@ -128,6 +129,10 @@ for ext in png pdf; do
 done
 
 # ---- 5. the table ------------------------------------------------------------
+# each final k's distance from type1-exact --lbfgs's (the paper's Fig. 4)
+"$EDBENCH" compare "${RUNS[@]}" --json >"$OUT/compare.json.tmp" ||
+    die "edbench compare of the runs failed"
+mv "$OUT/compare.json.tmp" "$OUT/compare.json"
 step "table: $OUT/table.md, $OUT/table.csv"
 CPU=$(sed -n 's/^model name[[:space:]]*:[[:space:]]*//p' /proc/cpuinfo 2>/dev/null | head -n 1)
 [ -n "$CPU" ] || CPU=$(uname -m)
@@ -174,6 +179,12 @@ for name, args in methods:
         fail("%s/summary.json: %s" % (d, e))
     runs.append((name, args, s, load_rows(os.path.join(d, "iterations.csv"))))
 
+try:
+    dist = {os.path.basename(r["run"]): r["dist"] for r in json.load(open(os.path.join(out, "compare.json")))["runs"]}
+except (OSError, ValueError, KeyError) as e:
+    fail("%s/compare.json: %s" % (out, e))
+dist[runs[0][0]] = 0.0
+
 base = runs[0][2].get("obj_exact_final")
 if not isinstance(base, (int, float)) or not math.isfinite(base):
     fail("%s: no final exact objective, so there is no target" % runs[0][0])
@@ -196,16 +207,18 @@ for name, args, s, rows in runs:
         "time_to_target": fmt(ttt, "%.2f") if ttt is not None else "not reached",
         "k_rel_err_final": fmt(s.get("k_rel_err_final"), "%.4f"),
         "obj_exact_final": fmt(s.get("obj_exact_final"), "%.6e"),
+        "k_dist": fmt(dist.get(name), "%.4f"),
         "time_s": fmt(s.get("time_s"), "%.1f"),
         "stop_reason": s.get("stop_reason", ""),
     })
 
 with open(os.path.join(out, "table.csv.tmp"), "w", newline="") as f:
     w = csv.writer(f)
-    w.writerow(["method", "iterations", "time_to_target_s", "k_rel_err_final", "obj_exact_final"])
+    w.writerow(["method", "iterations", "time_to_target_s", "k_rel_err_final", "obj_exact_final",
+                "k_dist_to_first"])
     for t in table:
         w.writerow([t["method"], t["iterations"], t["time_to_target"], t["k_rel_err_final"],
-                    t["obj_exact_final"]])
+                    t["obj_exact_final"], t["k_dist"]])
 os.replace(os.path.join(out, "table.csv.tmp"), os.path.join(out, "table.csv"))
 
 try:
@@ -225,16 +238,20 @@ md.append("- dataset: `generate teddy --tets 8000 --samples 4 --seed 1` (%s)" % 
 md.append("- budget: %s s wall-clock per method (`--time-limit`)" % budget)
 md.append("- target: 1.1 x the final exact objective of type1-exact --lbfgs = %.6e" % target)
 md.append("")
-hdr = ["method", "iterations", "time to target (s)", "final k_rel_err", "final exact objective"]
+hdr = ["method", "iterations", "time to target (s)", "final k_rel_err", "final exact objective",
+       "k distance from the first"]
 md.append("| " + " | ".join(hdr) + " |")
 md.append("|" + "|".join(["---"] + ["---:"] * (len(hdr) - 1)) + "|")
 for t in table:
-    md.append("| %s | %s | %s | %s | %s |" % (t["method"], t["iterations"], t["time_to_target"],
-                                             t["k_rel_err_final"], t["obj_exact_final"]))
+    md.append("| %s | %s | %s | %s | %s | %s |" % (t["method"], t["iterations"], t["time_to_target"],
+                                                  t["k_rel_err_final"], t["obj_exact_final"],
+                                                  t["k_dist"]))
 md.append("")
 md.append("Time to target: the first `time_s` in the run's iterations.csv with `obj_exact` <= target.")
 md.append("Inexact methods compute the exact objective only at watchdog checks (every P iterations),")
 md.append("so their time to target is resolved only to that granularity.")
+md.append("k distance: ||k - k_first|| / ||k_first|| of the final k against the first method's")
+md.append("(`edbench compare`, the paper's Fig. 4: converged methods reach nearly the same k).")
 md.append("")
 md.append("Stop reasons: " + "; ".join("%s: %s (%s s)" % (t["method"], t["stop_reason"], t["time_s"])
                                       for t in table) + ".")
