@@ -60,48 +60,25 @@ static int load_info(const char *dir, run_info *ri, ed_err *err)
     ri->k_err = num_or_nan(s, "k_rel_err_final");
     json_decref(s);
     snprintf(path, sizeof path, "%s/meta.json", dir);
-    if (ed_json_load_object(path, &m, err) > 0) {
+    rc = ed_json_load_object(path, &m, err);
+    if (rc < 0)
+        return -1;
+    if (rc > 0) {
         json_t *up = json_object_get(json_object_get(m, "composition"), "update");
         if (json_is_string(up) && strcmp(json_string_value(up), "lbfgs") == 0) {
             size_t n = strlen(ri->method);
             snprintf(ri->method + n, sizeof ri->method - n, "+lbfgs");
         }
         json_decref(m);
-    } else if (err->msg[0]) {
-        return -1;
     }
     return 0;
-}
-
-/* the number of values in a k.txt (lines other than blanks and comments) */
-static int count_k(const char *path, ed_err *err)
-{
-    FILE *f = fopen(path, "r");
-    if (!f)
-        return ed_errf(err, "%s: cannot open", path);
-    char line[256];
-    int n = 0;
-    while (fgets(line, sizeof line, f)) {
-        const char *p = line + strspn(line, " \t");
-        if (*p && *p != '#' && *p != '\n' && *p != '\r')
-            n++;
-    }
-    fclose(f);
-    if (n == 0)
-        return ed_errf(err, "%s: no values", path);
-    return n;
 }
 
 static int load_k(const char *dir, int nt, double *k, ed_err *err)
 {
     char path[4200];
     snprintf(path, sizeof path, "%s/k.txt", dir);
-    if (ed_read_k(path, nt, k, err))
-        return -1;
-    for (int t = 0; t < nt; t++)
-        if (!isfinite(k[t]))
-            return ed_errf(err, "%s: value %d is not finite", path, t + 1);
-    return 0;
+    return ed_read_k(path, nt, k, err);
 }
 
 int cmd_compare(int argc, char **argv)
@@ -131,41 +108,31 @@ int cmd_compare(int argc, char **argv)
     ed_err err = {{0}};
     char path[4200];
     snprintf(path, sizeof path, "%s/k.txt", runs[0]);
-    int nt = count_k(path, &err);
-    double *kref = nt > 0 ? malloc(sizeof(double) * (size_t)nt) : NULL;
-    double *k = nt > 0 ? malloc(sizeof(double) * (size_t)nt) : NULL;
-    run_info ref;
+    int nt = 0;
+    double *kref = ed_read_k_any(path, &nt, &err), *k = NULL, *dist = NULL;
+    run_info ref, *ri = NULL;
     int rc = 1;
-    if (nt <= 0 || !kref || !k) {
-        if (nt > 0)
-            ed_errf(&err, "out of memory");
+    if (!kref || load_info(runs[0], &ref, &err))
+        goto out;
+    k = malloc(sizeof(double) * (size_t)nt);
+    /* every run is read before anything is printed: an error prints nothing */
+    ri = calloc((size_t)nrun, sizeof(run_info));
+    dist = calloc((size_t)nrun, sizeof(double));
+    if (!k || !ri || !dist) {
+        ed_errf(&err, "out of memory");
         goto out;
     }
-    if (load_k(runs[0], nt, kref, &err) || load_info(runs[0], &ref, &err))
-        goto out;
     double nref = 0;
     for (int t = 0; t < nt; t++)
         nref += kref[t] * kref[t];
     nref = sqrt(nref);
     if (!(nref > 0)) {
-        ed_errf(&err, "%s/k.txt: the reference k is zero", runs[0]);
-        goto out;
-    }
-    /* every run is read before anything is printed: an error prints nothing */
-    run_info *ri = calloc((size_t)nrun, sizeof(run_info));
-    double *dist = calloc((size_t)nrun, sizeof(double));
-    if (!ri || !dist) {
-        ed_errf(&err, "out of memory");
-        free(ri);
-        free(dist);
+        ed_errf(&err, "%s: the reference k is zero", path);
         goto out;
     }
     for (int r = 1; r < nrun; r++) {
-        if (load_k(runs[r], nt, k, &err) || load_info(runs[r], &ri[r], &err)) {
-            free(ri);
-            free(dist);
+        if (load_k(runs[r], nt, k, &err) || load_info(runs[r], &ri[r], &err))
             goto out;
-        }
         double d = 0;
         for (int t = 0; t < nt; t++)
             d += (k[t] - kref[t]) * (k[t] - kref[t]);
@@ -207,14 +174,14 @@ int cmd_compare(int argc, char **argv)
                    ri[r].iters, ri[r].time_s, ri[r].obj, ri[r].obj / ref.obj, ri[r].k_err, dist[r],
                    dist[r] <= tol ? "yes" : "no");
     }
-    free(ri);
-    free(dist);
     rc = 0;
 out:
     if (rc)
         fprintf(stderr, "edbench: %s\n", err.msg);
     free(kref);
     free(k);
+    free(ri);
+    free(dist);
     free(runs);
     return rc;
 }

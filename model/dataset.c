@@ -233,16 +233,19 @@ int ed_sample_write(const char *path, const ed_sample *s, ed_err *err)
 
 /* ---- k files ------------------------------------------------------------ */
 
-int ed_read_k(const char *path, int nt, double *k, ed_err *err)
+/* The values of a k file: into k (nt of them exactly) when nt >= 0, else
+ * into a growing array returned in *kall with their count in *nread. */
+static int read_k_values(const char *path, int nt, double *k, double **kall, int *nread,
+                         ed_err *err)
 {
     line_reader lr = {.f = fopen(path, "r"), .path = path};
     if (!lr.f)
         return ed_errf(err, "%s: cannot open: %s", path, strerror(errno));
-    int n = 0, rc = 0;
+    int n = 0, cap = 0, rc = 0;
     char *l;
     while ((l = next_line(&lr))) {
         double v;
-        if (n >= nt) {
+        if (nt >= 0 && n >= nt) {
             rc = ed_errf(err, "%s:%d: more than %d values (one per tet expected)", path, lr.line,
                          nt);
             break;
@@ -251,12 +254,42 @@ int ed_read_k(const char *path, int nt, double *k, ed_err *err)
             rc = -1;
             break;
         }
+        if (nt < 0 && n == cap) {
+            cap = cap ? 2 * cap : 1024;
+            double *g = realloc(k, sizeof(double) * (size_t)cap);
+            if (!g) {
+                rc = ed_errf(err, "%s: out of memory", path);
+                break;
+            }
+            k = g;
+        }
         k[n++] = v;
     }
-    if (!rc && n != nt)
+    if (!rc && nt >= 0 && n != nt)
         rc = ed_errf(err, "%s:%d: %d values, expected one per tet (%d)", path, lr.line, n, nt);
+    if (!rc && nt < 0 && n == 0)
+        rc = ed_errf(err, "%s: no values", path);
     fclose(lr.f);
+    if (nt < 0) {
+        if (rc) {
+            free(k);
+            k = NULL;
+        }
+        *kall = k;
+        *nread = n;
+    }
     return rc;
+}
+
+int ed_read_k(const char *path, int nt, double *k, ed_err *err)
+{
+    return read_k_values(path, nt, k, NULL, NULL, err);
+}
+
+double *ed_read_k_any(const char *path, int *n, ed_err *err)
+{
+    double *k = NULL;
+    return read_k_values(path, -1, NULL, &k, n, err) ? NULL : k;
 }
 
 int ed_write_k(const char *path, int nt, const double *k, ed_err *err)

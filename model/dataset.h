@@ -56,6 +56,8 @@ int ed_sample_copy(ed_sample *dst, const ed_sample *src);
 
 /* Reads one value per tet ("k.txt": one number a line, '#' comments). */
 int ed_read_k(const char *path, int nt, double *k, ed_err *err);
+/* The same for a file of unknown length: a malloc'd array, its count in *n. */
+double *ed_read_k_any(const char *path, int *n, ed_err *err);
 int ed_write_k(const char *path, int nt, const double *k, ed_err *err);
 
 /* Keeps only the samples j with j % size == rank (samples across MPI
