@@ -104,7 +104,8 @@ int cmd_bench_gpu(int argc, char **argv)
         if (ed_arg_flag(&a, "--help") || ed_arg_flag(&a, "-h")) {
             puts(
                 "usage: edbench bench-gpu DIR -o FILE.csv [--A N] [--B N] [--outer N]\n"
-                "                         [--precision double|float|both] [--layouts L1,L2,...]\n"
+                "                         [--precision double|float|both (default both)]\n"
+                "                         [--layouts L1,L2,...]\n"
                 "  Times the GPU's type2-inexact inner solvers on dataset DIR at its k0:\n"
                 "  per layout and precision, one warm-up then N outer iterations (default 4)\n"
                 "  of a forward trial (A Chebyshev iterations, default 256), accept, and an\n"
