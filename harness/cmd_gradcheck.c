@@ -36,8 +36,8 @@ int cmd_gradcheck(int argc, char **argv)
     double h0 = 1e-2;
     while (a.i < argc) {
         if (ed_arg_flag(&a, "--help") || ed_arg_flag(&a, "-h")) {
-            puts("usage: edbench gradcheck DIR [--json] [--seed S] [--k FILE] [--h0 H] [--threads "
-                 "T]\n"
+            puts("usage: edbench gradcheck DIR [--json] [--seed S] [--k FILE] [--h0 H]\n"
+                 "                         [--threads T]\n"
                  "  Taylor test of the adjoint gradient along a random direction d (relative\n"
                  "  to k, |d_t| <= k_t) with steps h = H, H/2, ... (8 steps, default H = 1e-2).\n"
                  "  Prints the observed order of the first-order remainder (2 when the\n"
