@@ -37,7 +37,8 @@ static double num_or_nan(json_t *o, const char *key)
     return json_is_number(v) ? json_number_value(v) : NAN;
 }
 
-/* method (with "+lbfgs" for an L-BFGS update) and the summary's figures */
+/* the run's label (ed_run_label: method with any overridden part, such as
+ * "+lbfgs") and the summary's figures */
 static int load_info(const char *dir, run_info *ri, ed_err *err)
 {
     char path[4200];
@@ -50,35 +51,27 @@ static int load_info(const char *dir, run_info *ri, ed_err *err)
         ed_errf(err, "%s: missing (not a finished fit?)", path);
     if (rc <= 0)
         return -1;
-    json_t *meth = json_object_get(s, "method");
-    snprintf(ri->method, sizeof ri->method, "%s",
-             json_is_string(meth) ? json_string_value(meth) : "?");
+    snprintf(path, sizeof path, "%s/meta.json", dir);
+    if (ed_json_load_object(path, &m, err) < 0) {
+        json_decref(s);
+        return -1;
+    }
+    if (ed_run_label(s, m, ri->method, sizeof ri->method))
+        snprintf(ri->method, sizeof ri->method, "?");
     json_t *it = json_object_get(s, "iterations");
     ri->iters = json_is_integer(it) ? (long)json_integer_value(it) : -1;
     ri->time_s = num_or_nan(s, "time_s");
     ri->obj = num_or_nan(s, "obj_exact_final");
     ri->k_err = num_or_nan(s, "k_rel_err_final");
     json_decref(s);
-    snprintf(path, sizeof path, "%s/meta.json", dir);
-    rc = ed_json_load_object(path, &m, err);
-    if (rc < 0)
-        return -1;
-    if (rc > 0) {
-        json_t *up = json_object_get(json_object_get(m, "composition"), "update");
-        if (json_is_string(up) && strcmp(json_string_value(up), "lbfgs") == 0) {
-            size_t n = strlen(ri->method);
-            snprintf(ri->method + n, sizeof ri->method - n, "+lbfgs");
-        }
-        json_decref(m);
-    }
+    json_decref(m);
     return 0;
 }
 
-static int load_k(const char *dir, int nt, double *k, ed_err *err)
+static const char *k_path(const char *dir, char *path, size_t n)
 {
-    char path[4200];
-    snprintf(path, sizeof path, "%s/k.txt", dir);
-    return ed_read_k(path, nt, k, err);
+    snprintf(path, n, "%s/k.txt", dir);
+    return path;
 }
 
 int cmd_compare(int argc, char **argv)
@@ -107,9 +100,9 @@ int cmd_compare(int argc, char **argv)
                "(edbench compare REF RUN...)");
     ed_err err = {{0}};
     char path[4200];
-    snprintf(path, sizeof path, "%s/k.txt", runs[0]);
     int nt = 0;
-    double *kref = ed_read_k_any(path, &nt, &err), *k = NULL, *dist = NULL;
+    double *kref = ed_read_k_any(k_path(runs[0], path, sizeof path), &nt, &err), *k = NULL,
+           *dist = NULL;
     run_info ref, *ri = NULL;
     int rc = 1;
     if (!kref || load_info(runs[0], &ref, &err))
@@ -131,7 +124,8 @@ int cmd_compare(int argc, char **argv)
         goto out;
     }
     for (int r = 1; r < nrun; r++) {
-        if (load_k(runs[r], nt, k, &err) || load_info(runs[r], &ri[r], &err))
+        if (ed_read_k(k_path(runs[r], path, sizeof path), nt, k, &err) ||
+            load_info(runs[r], &ri[r], &err))
             goto out;
         double d = 0;
         for (int t = 0; t < nt; t++)

@@ -29,7 +29,6 @@
 #include "fsutil.h"
 #include "gnuplot_run.h"
 #include "log.h"
-#include "methods.h"
 #include "run_files.h"
 
 #ifndef EDBENCH_GNUPLOT
@@ -46,7 +45,6 @@ typedef struct {
 
 typedef struct {
     const char *dir;
-    char method[256]; /* from summary.json / meta.json, may be empty */
     char folder[256]; /* basename of dir */
     char label[512];  /* legend text */
     char file[300];   /* data file name inside the .data folder */
@@ -388,12 +386,6 @@ static int read_run(const char *dir, plot_run *r, ed_err *err)
         json_decref(sum);
         return -1;
     }
-    const char *m = NULL;
-    if (sum && json_is_string(json_object_get(sum, "method")))
-        m = json_string_value(json_object_get(sum, "method"));
-    if (!m && meta && json_is_string(json_object_get(meta, "method")))
-        m = json_string_value(json_object_get(meta, "method"));
-    copy_str(r->method, sizeof r->method, m);
     const char *ds = NULL;
     if (meta && json_is_string(json_object_get(meta, "dataset")))
         ds = json_string_value(json_object_get(meta, "dataset"));
@@ -401,24 +393,7 @@ static int read_run(const char *dir, plot_run *r, ed_err *err)
         ds = json_string_value(json_object_get(sum, "dataset"));
     copy_str(r->dataset, sizeof r->dataset, ds);
 
-    if (r->method[0]) {
-        copy_str(r->label, sizeof r->label, r->method);
-        /* parts overridden on the command line (--lbfgs, --forward, ...) */
-        const ed_method *em = ed_method_find(r->method);
-        json_t *comp = meta ? json_object_get(meta, "composition") : NULL;
-        if (em && json_is_object(comp)) {
-            const char *key[3] = {"forward", "adjoint", "update"};
-            const char *def[3] = {ed_forward_name(em->forward), ed_adjoint_name(em->adjoint),
-                                  ed_update_name(em->update)};
-            for (int p = 0; p < 3; p++) {
-                json_t *v = json_object_get(comp, key[p]);
-                if (json_is_string(v) && def[p] && strcmp(json_string_value(v), def[p]) != 0) {
-                    size_t l = strlen(r->label);
-                    snprintf(r->label + l, sizeof r->label - l, "+%s", json_string_value(v));
-                }
-            }
-        }
-    } else
+    if (ed_run_label(sum, meta, r->label, sizeof r->label))
         copy_str(r->label, sizeof r->label, r->folder);
     json_decref(sum);
     json_decref(meta);

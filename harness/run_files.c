@@ -14,6 +14,7 @@
 #include "fsutil.h"
 #include "gpu.h"
 #include "mesh_io.h"
+#include "methods.h"
 
 char *openblas_get_config(void);
 
@@ -325,4 +326,33 @@ int ed_run_write_model(const char *dir, const ed_dataset *ds, double heldout,
     int rc = write_json(path, root, err);
     json_decref(root);
     return rc;
+}
+
+int ed_run_label(const json_t *summary, const json_t *meta, char *out, size_t n)
+{
+    const json_t *sm = summary ? json_object_get(summary, "method") : NULL;
+    const json_t *mm = meta ? json_object_get(meta, "method") : NULL;
+    const char *m = json_is_string(sm)   ? json_string_value(sm)
+                    : json_is_string(mm) ? json_string_value(mm)
+                                         : NULL;
+    out[0] = 0;
+    if (!m)
+        return -1;
+    snprintf(out, n, "%s", m);
+    /* parts overridden on the command line (--lbfgs, --forward, ...) */
+    const ed_method *em = ed_method_find(m);
+    const json_t *comp = meta ? json_object_get(meta, "composition") : NULL;
+    if (!em || !json_is_object(comp))
+        return 0;
+    const char *key[3] = {"forward", "adjoint", "update"};
+    const char *def[3] = {ed_forward_name(em->forward), ed_adjoint_name(em->adjoint),
+                          ed_update_name(em->update)};
+    for (int p = 0; p < 3; p++) {
+        const json_t *v = json_object_get(comp, key[p]);
+        if (json_is_string(v) && def[p] && strcmp(json_string_value(v), def[p]) != 0) {
+            size_t l = strlen(out);
+            snprintf(out + l, n - l, "+%s", json_string_value(v));
+        }
+    }
+    return 0;
 }

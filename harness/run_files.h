@@ -39,6 +39,12 @@ int ed_run_write_k(const char *dir, const ed_dataset *ds, const double *k, const
 int ed_run_write_model(const char *dir, const ed_dataset *ds, double heldout,
                        unsigned long split_seed, const ed_effect *fx, int nfx, ed_err *err);
 
+/* A run's label: its method (summary.json's, else meta.json's) followed by
+ * "+PART" for each part that meta.json's composition has other than the
+ * method's own (e.g. "type1-exact+lbfgs"). Either object may be NULL.
+ * Returns 0, or -1 with out empty when neither names a method. */
+int ed_run_label(const json_t *summary, const json_t *meta, char *out, size_t n);
+
 /* A JSON number, or null for NaN and infinities. */
 json_t *ed_json_num(double v);
 /* Loads path as a JSON object: 1 with *out set, 0 if the file is absent,
