@@ -29,6 +29,8 @@ static void help(void)
         "  --lbfgs-linesearch N\n"
         "                      L-BFGS: evaluations per line search before a restart\n"
         "                      (default 10 for inexact Chebyshev forwards, else 40)\n"
+        "  --lbfgs-max-dk F    L-BFGS: a trial point changes no k by more than F max|k|\n"
+        "                      (default 0.1 for inexact Chebyshev forwards, else 0: no cap)\n"
         "  --forward newton|chebyshev, --adjoint direct|chebyshev, --update gd|lbfgs|sqp\n"
         "                      override a part of the method\n"
         "  --A N, --B N        inner forward/adjoint iterations of inexact methods\n"
@@ -93,7 +95,7 @@ int cmd_fit(int argc, char **argv)
     const char *device = NULL, *precision = NULL, *exact_solver = NULL;
     int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1, lbfgs_ls = -1;
     double dual_ratio = -1, time_limit = -1, target = -1, step0 = -1, ntol = -1, ctol = -1;
-    double rho = -1, tau3_start = -1;
+    double rho = -1, tau3_start = -1, lbfgs_max_dk = -1;
     const char *ipopt_hessian = NULL;
     ed_sqp_opts sqo = ed_sqp_defaults();
     ed_effect fx[ED_FX_COUNT];
@@ -123,6 +125,7 @@ int cmd_fit(int argc, char **argv)
             ed_arg_double(&a, "--tau3-start", &tau3_start, 1, 1e12) ||
             ed_arg_int(&a, "--tau3-every", &tau3_every, 1, 1 << 20) ||
             ed_arg_int(&a, "--lbfgs-linesearch", &lbfgs_ls, 1, 1000) ||
+            ed_arg_double(&a, "--lbfgs-max-dk", &lbfgs_max_dk, 0, 1e6) ||
             ed_arg_str(&a, "--k", &kfile))
             continue;
         const char *iopt = NULL, *wfx = NULL;
@@ -259,6 +262,8 @@ int cmd_fit(int argc, char **argv)
         o.step0 = step0;
     if (lbfgs_ls > 0)
         o.lbfgs_linesearch = lbfgs_ls;
+    if (lbfgs_max_dk >= 0)
+        o.lbfgs_max_dk = lbfgs_max_dk;
     if (ntol > 0)
         o.newton_tol = ntol;
     if (ctol > 0)

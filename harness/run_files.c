@@ -218,6 +218,7 @@ int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method
     json_object_set_new(op, "tau3_every", json_integer(o->tau3_every));
     json_object_set_new(op, "lbfgs_m", json_integer(o->lbfgs_m));
     json_object_set_new(op, "lbfgs_linesearch", json_integer(ed_fit_lbfgs_linesearch(o)));
+    json_object_set_new(op, "lbfgs_max_dk", json_real(ed_fit_lbfgs_max_dk(o)));
     json_object_set_new(op, "device", json_string(o->device_gpu ? "gpu" : "cpu"));
     json_object_set_new(op, "precision", json_string(o->gpu_float ? "float" : "double"));
     json_object_set_new(root, "options", op);

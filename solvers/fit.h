@@ -46,6 +46,9 @@ typedef struct {
     int lbfgs_m;
     int lbfgs_linesearch; /* evaluations per L-BFGS line search; 0: by method
                              (ed_fit_lbfgs_linesearch) */
+    double lbfgs_max_dk;  /* L-BFGS trial points change no k by more than this
+                             times max|k|; 0: no cap, < 0: by method
+                             (ed_fit_lbfgs_max_dk) */
     unsigned long seed;
     int device_gpu;  /* Chebyshev inner solves on the GPU (solvers/cuda/gpu.h) */
     int gpu_float;   /* GPU states and kernels in float */
@@ -55,6 +58,8 @@ typedef struct {
 ed_fit_opts ed_fit_defaults(const ed_method *m);
 /* The L-BFGS line search's evaluation cap that these options give. */
 int ed_fit_lbfgs_linesearch(const ed_fit_opts *o);
+/* The L-BFGS trial step cap (a fraction of max|k|, 0: none) they give. */
+double ed_fit_lbfgs_max_dk(const ed_fit_opts *o);
 
 /* One row of iterations.csv. obj_exact is NaN when not computed. */
 typedef struct {

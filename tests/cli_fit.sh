@@ -69,6 +69,28 @@ ok test $? -eq 0
 ok check_run "$T/ls3" 20
 ok test "$(lsc "$T/ls3")" = 3
 
+# the L-BFGS trial step cap: 0.1 max|k| by default under an inexact Chebyshev
+# forward, none otherwise; with --lbfgs-max-dk 0.01 one iteration changes no
+# k by more than 0.01 max|k0|, and without the cap the same iteration does
+mdk() { python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["options"]["lbfgs_max_dk"])' "$1/meta.json"; }
+ok test "$(mdk "$T/type2-inexact-lbfgs")" = 0.1
+ok test "$(mdk "$T/type1-exact-lbfgs")" = 0.0
+for cap in 0.01 0; do
+    "$ED" fit "$T/c4" --method type2-inexact --lbfgs --lbfgs-max-dk $cap --iters 1 -o "$T/dk$cap" -q
+    ok test $? -eq 0
+done
+ok test "$(mdk "$T/dk0.01")" = 0.01
+dk() { # largest |k - k0| / max|k0| of run $1
+    python3 - "$T/c4/problem.json" "$1/k.txt" <<'PY'
+import json, sys
+k0 = json.load(open(sys.argv[1]))["k_initial"]
+k = [float(l) for l in open(sys.argv[2]) if not l.startswith("#")]
+print(max(abs(x - k0) for x in k) / abs(k0))
+PY
+}
+ok python3 -c "import sys; d=float(sys.argv[1]); sys.exit(0 if 0 < d <= 0.01 * (1 + 1e-12) else 1)" "$(dk "$T/dk0.01")"
+ok python3 -c "import sys; sys.exit(0 if float(sys.argv[1]) > 0.01 else 1)" "$(dk "$T/dk0")"
+
 # A = B = 2: the watchdog backtracks and grows A and B; no NaN is written
 "$ED" fit "$T/c4" --method type2-inexact --A 2 --B 2 --P 4 --iters 40 -o "$T/starved" -q
 ok test $? -eq 0
@@ -133,6 +155,7 @@ ok refuse --method type1-exact --frobnicate
 ok refuse --method type1-exact --eta 2
 ok refuse --method type1-exact --dual-step maybe
 ok refuse --method type1-exact --forward magic
+ok refuse --method type2-inexact --lbfgs --lbfgs-max-dk -0.1
 # the thread count changes no number of a fit: every non-timing column of
 # iterations.csv is the same at 1 and 2 threads (sums over tets are added
 # per vertex in tet order), for L-BFGS (which would amplify a last-bit

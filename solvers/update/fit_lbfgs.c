@@ -23,6 +23,9 @@ typedef struct {
     int budget_done;
     int tau3_changed;
     double floor_k;
+    /* trial points may move k by at most this (0: no cap), see
+     * step_too_long; max_dk_frac max|k| at the accepted point */
+    double max_dk, max_dk_frac;
     /* libLBFGS works on u = k / scale (see lbfgs_scale); kbuf holds k */
     double scale;
     double *kbuf;
@@ -69,6 +72,38 @@ static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g
     return gm > 0 && isfinite(s) && s > 0 ? s : 1.0;
 }
 
+/* Under an inexact Chebyshev forward, a trial point whose k differs from
+ * the accepted one by more than max_dk in some tet is rejected, and the
+ * line search halves its step. The reason is the first step's (see
+ * lbfgs_scale), for every later step: L-BFGS's direction after a few
+ * inexact gradients can change some tets' k several times over, and A
+ * warm-started Chebyshev iterations then report an objective that has
+ * little to do with the exact one. On the full teddy (type2-inexact
+ * --lbfgs, A = B = 256) the second step was accepted at an inexact
+ * objective of 1.18e-2 when its exact objective was 0.485, 24x the
+ * starting one; the watchdog's backtrack then doubled A and B. With the
+ * cap (0.1 max|k|, the first step's bound) type2-inexact --lbfgs on the
+ * small teddy reached in 2,187 s the exact objective (3.2e-5) that took
+ * 3,174 s without it, and type3-inexact --lbfgs in 2,291 s the one
+ * (2.5e-5) of 3,906 s. */
+static int step_too_long(const lbfgs_ctx *c, const double *k, int n)
+{
+    if (!(c->max_dk > 0))
+        return 0;
+    for (int t = 0; t < n; t++)
+        if (fabs(k[t] - c->R->k[t]) > c->max_dk)
+            return 1;
+    return 0;
+}
+
+static double max_abs(const double *v, int n)
+{
+    double m = 0;
+    for (int t = 0; t < n; t++)
+        m = fmax(m, fabs(v[t]));
+    return m;
+}
+
 static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloatval_t *g,
                                 const int n, const lbfgsfloatval_t step)
 {
@@ -88,13 +123,15 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
     }
     for (int t = 0; t < n; t++)
         k[t] = c->scale * u[t];
-    for (int t = 0; t < n; t++)
-        if (!(k[t] >= c->floor_k)) {
-            /* outside the physical range: reject this trial step */
-            for (int q = 0; q < n; q++)
-                g[q] = 0;
-            return INFINITY;
-        }
+    int reject = step_too_long(c, k, n);
+    for (int t = 0; t < n && !reject; t++)
+        reject = !(k[t] >= c->floor_k); /* outside the physical range */
+    if (reject) {
+        /* reject this trial step: the line search halves it */
+        for (int q = 0; q < n; q++)
+            g[q] = 0;
+        return INFINITY;
+    }
     fs_checkpoint_restore(&c->acc, fs);
     double C;
     ed_err e;
@@ -162,6 +199,7 @@ static int progress(void *inst, const lbfgsfloatval_t *u, const lbfgsfloatval_t 
         R->g[t] = gu[t] / c->scale;
     }
     c->it++;
+    c->max_dk = c->max_dk_frac * max_abs(R->k, n);
     char event[64] = "";
     /* tau3 continuation changes the objective: restart L-BFGS afterwards */
     if (fit_tau3_update(R, c->it, event, sizeof event))
@@ -194,6 +232,13 @@ int ed_fit_lbfgs_linesearch(const ed_fit_opts *o)
     return inexact_chebyshev(o) ? o->max_backtracks / 2 : o->max_backtracks + 20;
 }
 
+double ed_fit_lbfgs_max_dk(const ed_fit_opts *o)
+{
+    if (o->lbfgs_max_dk >= 0)
+        return o->lbfgs_max_dk;
+    return inexact_chebyshev(o) ? 0.1 : 0;
+}
+
 int fit_lbfgs(ed_fit_run *R)
 {
     ed_fit_state *fs = &R->fs;
@@ -203,6 +248,7 @@ int fit_lbfgs(ed_fit_run *R)
     memset(&c, 0, sizeof c);
     c.R = R;
     c.floor_k = 0.01 * fs->sys->ds->kmin;
+    c.max_dk_frac = ed_fit_lbfgs_max_dk(o);
     c.misfit_wd = R->misfit_exact0;
     if (fs_checkpoint_alloc(&c.acc, fs, R->err) || fs_checkpoint_alloc(&c.wd, fs, R->err))
         return -1;
@@ -242,6 +288,7 @@ int fit_lbfgs(ed_fit_run *R)
         /* R->g: the gradient at R->k (the last accepted point, or the
          * watchdog checkpoint after a long-range backtrack) */
         c.scale = lbfgs_scale(o, R->k, R->g, nt, frac);
+        c.max_dk = c.max_dk_frac * max_abs(R->k, nt);
         /* libLBFGS stops at |g_u| / max(1, |u|) < epsilon, which is
          * scale^2 |g| / |k| in k: the same test on k (for |k| >= 1) */
         p.epsilon = 1e-10 * c.scale * c.scale;
