@@ -23,13 +23,18 @@ typedef struct {
     int budget_done;
     int tau3_changed;
     double floor_k;
-    /* trial points may move k by at most this (0: no cap), see
-     * step_too_long; max_dk_frac max|k| at the accepted point */
-    double max_dk, max_dk_frac;
+    /* trial points may move k by at most max_dk_frac max|k| of the
+     * accepted point (0: no cap), see step_too_long */
+    double max_dk_frac;
     /* libLBFGS works on u = k / scale (see lbfgs_scale); kbuf holds k */
     double scale;
     double *kbuf;
 } lbfgs_ctx;
+
+/* The largest change of k in a step of an inexact Chebyshev forward, as a
+ * fraction of max|k|: the first step of each (re)start (lbfgs_scale) and
+ * the default cap of every trial point (step_too_long). */
+#define LBFGS_STEP_FRAC 0.1
 
 /* The methods whose forward is A Chebyshev iterations (type2-inexact,
  * type3-inexact): the first-step scale and the short line search below
@@ -39,14 +44,22 @@ static int inexact_chebyshev(const ed_fit_opts *o)
     return !o->exact && o->forward != ED_FWD_NEWTON;
 }
 
+static double max_abs(const double *v, int n)
+{
+    double m = 0;
+    for (int t = 0; t < n; t++)
+        m = fmax(m, fabs(v[t]));
+    return m;
+}
+
 /* libLBFGS's first trial step of a (re)start has unit length in its
  * variables, whatever the units of k. Under an inexact method a step that
  * changes some tets' k several times over is one that the warm-started
  * inner solves cannot follow: the trial's inexact objective is then far
  * from the exact one. With u = k / scale and
  *   scale = frac max|k| |g| / max|g|
- * that first step changes k by at most frac max|k|. frac starts at 0.1,
- * as gradient descent's first step. A restart that makes no progress
+ * that first step changes k by at most frac max|k|. frac starts at
+ * LBFGS_STEP_FRAC (0.1), as gradient descent's first step. A restart that makes no progress
  * divides it by 10 for the next one (down to 1e-6), and one with progress
  * multiplies it by 10 (up to 0.1): near a minimum the line search's 10
  * halvings from a 10 % step do not reach an acceptable one, and every
@@ -54,7 +67,8 @@ static int inexact_chebyshev(const ed_fit_opts *o)
  * --lbfgs on the small teddy stayed at iteration 161 from 1,135 s until it
  * was stopped at 2,190 s, while the watchdog's backtracks doubled A up to
  * 8192). The later steps do not depend on the scale, since L-BFGS rescales
- * its initial Hessian by s.y / y.y. Exact methods and Newton forwards keep
+ * its initial Hessian by s.y / y.y (their length is bounded by
+ * step_too_long instead). Exact methods and Newton forwards keep
  * scale 1: A Newton steps from a warm start do follow a large step (and on
  * the small teddy type1-inexact --lbfgs did worse with the scale). */
 static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g, int n,
@@ -62,13 +76,10 @@ static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g
 {
     if (!inexact_chebyshev(o))
         return 1.0;
-    double gm = 0, km = 0, g2 = 0;
-    for (int t = 0; t < n; t++) {
-        gm = fmax(gm, fabs(g[t]));
-        km = fmax(km, fabs(k[t]));
+    double gm = max_abs(g, n), g2 = 0;
+    for (int t = 0; t < n; t++)
         g2 += g[t] * g[t];
-    }
-    double s = frac * km * sqrt(g2) / gm;
+    double s = frac * max_abs(k, n) * sqrt(g2) / gm;
     return gm > 0 && isfinite(s) && s > 0 ? s : 1.0;
 }
 
@@ -88,20 +99,22 @@ static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g
  * (2.5e-5) of 3,906 s. */
 static int step_too_long(const lbfgs_ctx *c, const double *k, int n)
 {
-    if (!(c->max_dk > 0))
+    if (!(c->max_dk_frac > 0))
         return 0;
+    const double *k_acc = c->R->k;
+    double max_dk = c->max_dk_frac * max_abs(k_acc, n);
     for (int t = 0; t < n; t++)
-        if (fabs(k[t] - c->R->k[t]) > c->max_dk)
+        if (fabs(k[t] - k_acc[t]) > max_dk)
             return 1;
     return 0;
 }
 
-static double max_abs(const double *v, int n)
+/* What evaluate returns for a point that must not be accepted: +inf with
+ * a zero gradient, so that libLBFGS's line search halves its step. */
+static lbfgsfloatval_t rejected(lbfgsfloatval_t *g, int n)
 {
-    double m = 0;
-    for (int t = 0; t < n; t++)
-        m = fmax(m, fabs(v[t]));
-    return m;
+    memset(g, 0, sizeof *g * (size_t)n);
+    return INFINITY;
 }
 
 static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloatval_t *g,
@@ -117,37 +130,27 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
          * do not reach the progress callback): end it; libLBFGS returns
          * and the restart loop stops */
         c->budget_done = 1;
-        for (int q = 0; q < n; q++)
-            g[q] = 0;
-        return INFINITY;
+        return rejected(g, n);
     }
     for (int t = 0; t < n; t++)
         k[t] = c->scale * u[t];
     int reject = step_too_long(c, k, n);
     for (int t = 0; t < n && !reject; t++)
         reject = !(k[t] >= c->floor_k); /* outside the physical range */
-    if (reject) {
-        /* reject this trial step: the line search halves it */
-        for (int q = 0; q < n; q++)
-            g[q] = 0;
-        return INFINITY;
-    }
+    if (reject)
+        return rejected(g, n);
     fs_checkpoint_restore(&c->acc, fs);
     double C;
     ed_err e;
     if (fs_forward_trial(fs, k, &C, &e) || !isfinite(C)) {
         R->res->nan_events++;
-        for (int q = 0; q < n; q++)
-            g[q] = 0;
-        return INFINITY;
+        return rejected(g, n);
     }
     fs_accept(fs);
     int gr = fs_gradient(fs, k, g, &e);
     if (gr != 0) {
         R->res->nan_events++;
-        for (int q = 0; q < n; q++)
-            g[q] = 0;
-        return INFINITY;
+        return rejected(g, n);
     }
     for (int t = 0; t < n; t++)
         g[t] *= c->scale; /* dC/du */
@@ -199,7 +202,6 @@ static int progress(void *inst, const lbfgsfloatval_t *u, const lbfgsfloatval_t 
         R->g[t] = gu[t] / c->scale;
     }
     c->it++;
-    c->max_dk = c->max_dk_frac * max_abs(R->k, n);
     char event[64] = "";
     /* tau3 continuation changes the objective: restart L-BFGS afterwards */
     if (fit_tau3_update(R, c->it, event, sizeof event))
@@ -236,7 +238,7 @@ double ed_fit_lbfgs_max_dk(const ed_fit_opts *o)
 {
     if (o->lbfgs_max_dk >= 0)
         return o->lbfgs_max_dk;
-    return inexact_chebyshev(o) ? 0.1 : 0;
+    return inexact_chebyshev(o) ? LBFGS_STEP_FRAC : 0;
 }
 
 int fit_lbfgs(ed_fit_run *R)
@@ -277,7 +279,7 @@ int fit_lbfgs(ed_fit_run *R)
         fs_checkpoint_restore(&c.acc, fs);
     }
     int stalls = 0;
-    double frac = 0.1; /* lbfgs_scale's first step, as a fraction of max|k| */
+    double frac = LBFGS_STEP_FRAC; /* lbfgs_scale's first step, as a fraction of max|k| */
     while (!c.budget_done && !R->stop_requested && c.it < o->iters) {
         lbfgs_parameter_t p;
         lbfgs_parameter_init(&p);
@@ -288,7 +290,6 @@ int fit_lbfgs(ed_fit_run *R)
         /* R->g: the gradient at R->k (the last accepted point, or the
          * watchdog checkpoint after a long-range backtrack) */
         c.scale = lbfgs_scale(o, R->k, R->g, nt, frac);
-        c.max_dk = c.max_dk_frac * max_abs(R->k, nt);
         /* libLBFGS stops at |g_u| / max(1, |u|) < epsilon, which is
          * scale^2 |g| / |k| in k: the same test on k (for |k| >= 1) */
         p.epsilon = 1e-10 * c.scale * c.scale;
@@ -315,7 +316,7 @@ int fit_lbfgs(ed_fit_run *R)
             break;
         }
         int progress_made = c.it > it_before;
-        frac = progress_made ? fmin(frac * 10, 0.1) : fmax(frac * 0.1, 1e-6);
+        frac = progress_made ? fmin(frac * 10, LBFGS_STEP_FRAC) : fmax(frac * 0.1, 1e-6);
         if (!o->exact && !c.watchdog_failed && c.it > c.it_wd && R->have_pending) {
             /* A line search that found no decrease under an inexact method
              * mostly means that the inexact objective has drifted from the
