@@ -51,8 +51,9 @@ static int parse_doubles(line_reader *lr, char *s, double *v, int n, ed_err *err
     }
     while (isspace((unsigned char)*s))
         s++;
-    if (*s)
-        return ed_errf(err, "%s:%d: unexpected text '%.20s'", lr->path, lr->line, s);
+    if (*s) /* the stray token alone, so that the message stays one line */
+        return ed_errf(err, "%s:%d: unexpected text '%.*s'", lr->path, lr->line,
+                       (int)(strcspn(s, " \t\r\n") < 20 ? strcspn(s, " \t\r\n") : 20), s);
     return 0;
 }
 
@@ -254,6 +255,10 @@ static int read_k_values(const char *path, int nt, double *k, double **kall, int
             rc = -1;
             break;
         }
+        if (!(v > 0)) { /* a modulus; fits keep k >= 0.01 k_min */
+            rc = ed_errf(err, "%s:%d: k must be positive, got %g", path, lr.line, v);
+            break;
+        }
         if (nt < 0 && n == cap) {
             cap = cap ? 2 * cap : 1024;
             double *g = realloc(k, sizeof(double) * (size_t)cap);
@@ -322,6 +327,16 @@ static int json_num(json_t *o, const char *key, double *v, int required, const c
     return 0;
 }
 
+/* an optional number that must be >= 0 */
+static int json_nonneg(json_t *o, const char *key, double *v, const char *path, ed_err *err)
+{
+    if (json_num(o, key, v, 0, path, err))
+        return -1;
+    if (json_object_get(o, key) && !(*v >= 0))
+        return ed_errf(err, "%s:1: '%s' must be >= 0, got %g", path, key, *v);
+    return 0;
+}
+
 void ed_dataset_free(ed_dataset *ds)
 {
     ed_mesh_free(&ds->mesh);
@@ -331,34 +346,6 @@ void ed_dataset_free(ed_dataset *ds)
     free(ds->samples);
     free(ds->k0);
     memset(ds, 0, sizeof *ds);
-}
-
-/* Line of a TetGen file (.ele or .node) that defines entry idx (as numbered in the file). */
-static int ele_line_of(const char *path, long idx)
-{
-    FILE *f = fopen(path, "r");
-    if (!f)
-        return 0;
-    char buf[1024];
-    int line = 0, header = 1, found = 0;
-    while (fgets(buf, sizeof buf, f)) {
-        line++;
-        char *s = buf;
-        while (isspace((unsigned char)*s))
-            s++;
-        if (!*s || *s == '#')
-            continue;
-        if (header) {
-            header = 0;
-            continue;
-        }
-        if (strtol(s, NULL, 10) == idx) {
-            found = line;
-            break;
-        }
-    }
-    fclose(f);
-    return found;
 }
 
 /* A mesh whose tets are all negatively oriented follows the other
@@ -377,7 +364,7 @@ static int check_orientation(const ed_mesh *m, const char *node_path, const char
         if (!(fabs(v) > 1e-14 * vmean)) {
             long idx = t + m->index_base;
             return ed_errf(err, "%s:%d: tet %ld is degenerate (volume %.3g, mean %.3g)", ele_path,
-                           ele_line_of(ele_path, idx), idx, v, vmean);
+                           ed_tetgen_line_of(ele_path, idx), idx, v, vmean);
         }
     }
     char *used = calloc((size_t)m->nv, 1);
@@ -391,7 +378,7 @@ static int check_orientation(const ed_mesh *m, const char *node_path, const char
                 return ed_errf(err,
                                "%s:%d: vertex %d is not used by any tet (the system would be "
                                "singular)",
-                               node_path, ele_line_of(node_path, v + m->index_base),
+                               node_path, ed_tetgen_line_of(node_path, v + m->index_base),
                                v + m->index_base);
             }
         free(used);
@@ -414,8 +401,8 @@ static int check_orientation(const ed_mesh *m, const char *node_path, const char
             }
     long idx = bad + m->index_base;
     return ed_errf(err, "%s:%d: tet %ld is inverted (%d of %d tets have the other orientation)",
-                   ele_path, ele_line_of(ele_path, idx), idx, neg > m->nt / 2 ? m->nt - neg : neg,
-                   m->nt);
+                   ele_path, ed_tetgen_line_of(ele_path, idx), idx,
+                   neg > m->nt / 2 ? m->nt - neg : neg, m->nt);
 }
 
 static int load_problem_json(const char *path, ed_dataset *ds, json_t **out, ed_err *err)
@@ -440,10 +427,10 @@ static int load_problem_json(const char *path, ed_dataset *ds, json_t **out, ed_
     json_t *cst = json_object_get(root, "constants");
     if (cst && !json_is_object(cst))
         return ed_errf(err, "%s:1: 'constants' must be an object", path);
-    if (cst && (json_num(cst, "mu", &ds->mat.mu, 0, path, err) ||
-                json_num(cst, "lambda", &ds->mat.lambda, 0, path, err) ||
-                json_num(cst, "lambda_per_mu", &ds->mat.lambda_per_mu, 0, path, err) ||
-                json_num(cst, "mu2", &ds->mat.mu2, 0, path, err)))
+    if (cst && (json_nonneg(cst, "mu", &ds->mat.mu, path, err) ||
+                json_nonneg(cst, "lambda", &ds->mat.lambda, path, err) ||
+                json_nonneg(cst, "lambda_per_mu", &ds->mat.lambda_per_mu, path, err) ||
+                json_nonneg(cst, "mu2", &ds->mat.mu2, path, err)))
         return -1;
     if (ds->mat.param == ED_PARAM_BULK && !(ds->mat.mu > 0))
         return ed_errf(err, "%s:1: a bulk-modulus problem needs constants.mu > 0", path);
@@ -460,7 +447,7 @@ static int load_problem_json(const char *path, ed_dataset *ds, json_t **out, ed_
         }
     }
     ds->density = 0;
-    if (json_num(root, "density", &ds->density, 0, path, err))
+    if (json_nonneg(root, "density", &ds->density, path, err))
         return -1;
     json_t *kr = json_object_get(root, "k_range");
     if (!kr || !json_is_array(kr) || json_array_size(kr) != 2 ||
@@ -471,12 +458,13 @@ static int load_problem_json(const char *path, ed_dataset *ds, json_t **out, ed_
     if (!(ds->kmin > 0 && ds->kmax > ds->kmin))
         return ed_errf(err, "%s:1: 'k_range' needs 0 < k_min < k_max", path);
     json_t *reg = json_object_get(root, "regularization");
-    if (reg && (json_num(reg, "tau1", &ds->reg.tau1, 0, path, err) ||
-                json_num(reg, "tau2", &ds->reg.tau2, 0, path, err) ||
-                json_num(reg, "tau3", &ds->reg.tau3, 0, path, err)))
+    /* a negative weight would make the objective unbounded below */
+    if (reg && (json_nonneg(reg, "tau1", &ds->reg.tau1, path, err) ||
+                json_nonneg(reg, "tau2", &ds->reg.tau2, path, err) ||
+                json_nonneg(reg, "tau3", &ds->reg.tau3, path, err)))
         return -1;
-    ds->noise = -1;
-    if (json_num(root, "noise", &ds->noise, 0, path, err))
+    ds->noise = -1; /* absent */
+    if (json_object_get(root, "noise") && json_nonneg(root, "noise", &ds->noise, path, err))
         return -1;
     json_t *u = json_object_get(root, "units");
     const char *ul = u ? json_string_value(json_object_get(u, "length")) : NULL;
@@ -512,8 +500,9 @@ int ed_dataset_load(const char *dir, ed_dataset *ds, ed_err *err)
     snprintf(path, sizeof path, "%s/problem.json", dir);
     if (json_is_number(ki)) {
         double v = json_number_value(ki);
-        if (!(v > 0 && isfinite(v))) {
-            ed_errf(err, "%s:1: 'k_initial' must be positive", path);
+        if (!(v >= ds->kmin && v <= ds->kmax)) {
+            ed_errf(err, "%s:1: 'k_initial' must lie in k_range [%g, %g], got %g", path, ds->kmin,
+                    ds->kmax, v);
             goto fail;
         }
         for (int t = 0; t < ds->mesh.nt; t++)

@@ -2,8 +2,11 @@
 
 #include <limits.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+#include "mesh_io.h"
 
 /* Local vertex triples of the faces of a positively oriented tet, indexed by
  * the local vertex opposite the face, ordered so the normal points out. */
@@ -104,6 +107,17 @@ static void inverse_cols(const double *a, const double *b, const double *c, doub
     }
 }
 
+/* ":LINE" of the file src that defines tet idx, or "" when src is a label */
+static const char *line_suffix(const char *src, long idx, char *buf, size_t n)
+{
+    int line = ed_tetgen_line_of(src, idx);
+    if (line > 0)
+        snprintf(buf, n, ":%d", line);
+    else
+        buf[0] = 0;
+    return buf;
+}
+
 int ed_mesh_prepare(ed_mesh *m, const char *src, int *nflipped, ed_err *err)
 {
     if (!src)
@@ -165,19 +179,24 @@ int ed_mesh_prepare(ed_mesh *m, const char *src, int *nflipped, ed_err *err)
         }
     qsort(faces, 4 * nt, sizeof *faces, cmp_face);
     size_t npairs = 0, nbnd = 0;
+    char where[32];
     for (size_t i = 0; i < 4 * nt;) {
         size_t j = i + 1;
         while (j < 4 * nt && memcmp(faces[j].v, faces[i].v, sizeof faces[i].v) == 0)
             j++;
+        /* tets and vertices as numbered in the file, with its line if src is one */
+        int b = m->index_base;
         if (j - i > 2) {
-            ed_errf(err, "%s: face (%d %d %d) is shared by %zu tets (tets %d, %d, %d)", src,
-                    faces[i].v[0], faces[i].v[1], faces[i].v[2], j - i, faces[i].tet,
-                    faces[i + 1].tet, faces[i + 2].tet);
+            ed_errf(err, "%s%s: face (%d %d %d) is shared by %zu tets (tets %d, %d, %d)", src,
+                    line_suffix(src, faces[i + 2].tet + b, where, sizeof where), faces[i].v[0] + b,
+                    faces[i].v[1] + b, faces[i].v[2] + b, j - i, faces[i].tet + b,
+                    faces[i + 1].tet + b, faces[i + 2].tet + b);
             goto done;
         }
         if (j - i == 2) {
             if (faces[i].tet == faces[i + 1].tet) {
-                ed_errf(err, "%s: tet %d has a repeated face", src, faces[i].tet);
+                ed_errf(err, "%s%s: tet %d has a repeated face", src,
+                        line_suffix(src, faces[i].tet + b, where, sizeof where), faces[i].tet + b);
                 goto done;
             }
             npairs++;

@@ -32,6 +32,9 @@ int ed_read_inr(const char *path, ed_image *im, ed_err *err);
  * Fills m->nv, m->nt, m->X, m->tet only; call ed_mesh_prepare after. */
 int ed_read_tetgen(const char *node_path, const char *ele_path, ed_mesh *m, ed_err *err);
 int ed_write_tetgen(const char *node_path, const char *ele_path, const ed_mesh *m, ed_err *err);
+/* The line of a TetGen file (.node or .ele) that defines entry idx, as
+ * numbered in the file; 0 when the file cannot be read or has no such entry. */
+int ed_tetgen_line_of(const char *path, long idx);
 
 /* MEDIT .mesh (Vertices and Tetrahedra sections). */
 int ed_read_medit(const char *path, ed_mesh *m, ed_err *err);

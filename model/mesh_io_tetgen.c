@@ -2,9 +2,11 @@
 #include "atomic_file.h"
 #include "mesh_io.h"
 
+#include <ctype.h>
 #include <errno.h>
 #include <limits.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/types.h>
@@ -373,4 +375,31 @@ int ed_write_tetgen(const char *node_path, const char *ele_path, const ed_mesh *
         return -1;
     }
     return ed_atomic_commit(&fe, err);
+}
+
+int ed_tetgen_line_of(const char *path, long idx)
+{
+    FILE *f = fopen(path, "r");
+    if (!f)
+        return 0;
+    char buf[1024];
+    int line = 0, header = 1, found = 0;
+    while (fgets(buf, sizeof buf, f)) {
+        line++;
+        char *s = buf;
+        while (isspace((unsigned char)*s))
+            s++;
+        if (!*s || *s == '#')
+            continue;
+        if (header) {
+            header = 0;
+            continue;
+        }
+        if (strtol(s, NULL, 10) == idx) {
+            found = line;
+            break;
+        }
+    }
+    fclose(f);
+    return found;
 }

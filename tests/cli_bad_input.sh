@@ -238,11 +238,26 @@ edit('json_bad_k_range', 'problem.json', js(lambda d: d.__setitem__('k_range', [
 edit('json_bad_model', 'problem.json', js(lambda d: d.__setitem__('model', 'hooke')))
 edit('json_array', 'problem.json', lambda L: L.__setitem__(slice(None), ['[1, 2, 3]']))
 
+edit('json_negative_tau', 'problem.json', js(lambda d: d['regularization'].__setitem__('tau2', -1000)))
+edit('json_negative_density', 'problem.json', js(lambda d: d.__setitem__('density', -1)))
+edit('json_k_initial_outside', 'problem.json',
+     js(lambda d: d.__setitem__('k_initial', 10 * d['k_range'][1])))
+edit('sample_extra_field', 'samples/000.txt', lambda L: L.__setitem__(first(L, 'forces') + 1,
+                                                                     L[first(L, 'forces') + 1] + ' 7'))
+# tet 1 once more, as tet nt + 1: its inner faces are shared by three tets
+def duplicate_tet(L):
+    nt = int(L[0].split()[0])
+    field(L, 0, 0, str(nt + 1))
+    L.append('%d %s' % (nt + 1, ' '.join(L[1].split()[1:5])))
+edit('ele_face_shared_by_3', 'mesh.ele', duplicate_tet)
+
 # k files for --k (a comment line, then one value a line)
 K = open(os.path.join(D, 'truth', 'k.txt')).read().split('\n')
 open(os.path.join(BAD, 'k_short.txt'), 'w').write('\n'.join(K[:21]) + '\n')
-K[30] = 'nan'
-open(os.path.join(BAD, 'k_nan.txt'), 'w').write('\n'.join(K))
+for name, v in (('k_nan', 'nan'), ('k_negative', '-2'), ('k_zero', '0'), ('k_two', '1 2')):
+    K2 = list(K)
+    K2[30] = v
+    open(os.path.join(BAD, name + '.txt'), 'w').write('\n'.join(K2))
 EOF
 B=$W/bad
 
@@ -277,6 +292,11 @@ check_dataset "problem.json without k_range" "$B/json_no_k_range" 'problem\.json
 check_dataset "problem.json with k_min > k_max" "$B/json_bad_k_range" 'problem\.json:[0-9]+:' 'k_range'
 check_dataset "problem.json with an unknown model" "$B/json_bad_model" 'problem\.json:[0-9]+:' 'model'
 check_dataset "problem.json that is not an object" "$B/json_array" 'problem\.json:[0-9]+:'
+check_dataset "problem.json with a negative tau2" "$B/json_negative_tau" 'problem\.json:[0-9]+:' "'tau2' must be >= 0"
+check_dataset "problem.json with a negative density" "$B/json_negative_density" 'problem\.json:[0-9]+:' "'density' must be >= 0"
+check_dataset "problem.json with k_initial outside k_range" "$B/json_k_initial_outside" 'problem\.json:[0-9]+:' 'k_range'
+check_dataset "sample force line with a fourth number" "$B/sample_extra_field" 'samples/000\.txt:3:' "unexpected text '7'$"
+check_dataset "mesh.ele face shared by three tets" "$B/ele_face_shared_by_3" 'mesh\.ele:[0-9]+:' 'shared by 3 tets'
 
 expect_fail "info on a missing folder" "1 2" 'nonexistent' '' -- "$ED" info "$W/nonexistent"
 
@@ -284,6 +304,9 @@ expect_fail "info on a missing folder" "1 2" 'nonexistent' '' -- "$ED" info "$W/
 expect_fail "simulate --k with too few values" "1 2" 'k_short\.txt:[0-9]+:' '' -- "$ED" simulate "$D" --k "$B/k_short.txt"
 expect_fail "gradcheck --k with too few values" "1 2" 'k_short\.txt:[0-9]+:' '' -- "$ED" gradcheck "$D" --k "$B/k_short.txt"
 expect_fail "simulate --k with a NaN" "1 2" 'k_nan\.txt:31:' '' -- "$ED" simulate "$D" --k "$B/k_nan.txt"
+expect_fail "simulate --k with a negative value" "1 2" 'k_negative\.txt:31:' 'positive' -- "$ED" simulate "$D" --k "$B/k_negative.txt"
+expect_fail "simulate --k with a zero" "1 2" 'k_zero\.txt:31:' 'positive' -- "$ED" simulate "$D" --k "$B/k_zero.txt"
+expect_fail "simulate --k with two numbers on a line" "1 2" 'k_two\.txt:31:' "unexpected text '2'$" -- "$ED" simulate "$D" --k "$B/k_two.txt"
 expect_fail "simulate --k missing file" "1 2" 'no_such_k\.txt' '' -- "$ED" simulate "$D" --k "$W/no_such_k.txt"
 
 # ---- options and commands -----------------------------------------------
