@@ -51,6 +51,9 @@ int ed_arg_str(ed_args *a, const char *name, const char **val)
         return 0;
     if (a->i + 1 >= a->argc)
         ed_die("%s: option %s needs a value", a->cmd, name);
+    /* "-o --iters" is a forgotten value, not a folder named --iters */
+    if (strncmp(a->argv[a->i + 1], "--", 2) == 0)
+        ed_die("%s: option %s needs a value, got the option '%s'", a->cmd, name, a->argv[a->i + 1]);
     *val = a->argv[a->i + 1];
     a->i += 2;
     return 1;

@@ -10,6 +10,7 @@
 #include "effects.h"
 #include "fit.h"
 #include "fit_effects.h"
+#include "fit_sqp.h"
 #include "fsutil.h"
 #include "gpu.h"
 #include "log.h"
@@ -42,7 +43,7 @@ static void help(void)
         "  --gamma G|auto      looseness of the inexact Armijo condition, eq. 12 (default auto)\n"
         "  --iters N           outer iteration budget (default 200; unlimited when only\n"
         "                      --time-limit is given)\n"
-        "  --time-limit S      wall-clock budget in seconds (default none)\n"
+        "  --time-limit S      wall-clock budget in seconds, S > 0 (default none)\n"
         "  --target C          stop once the exact objective is <= C\n"
         "  --threads T         OpenMP threads (default: all cores)\n"
         "  --device cpu|gpu    where the Chebyshev inner solves run (default cpu); gpu:\n"
@@ -76,7 +77,8 @@ static void help(void)
         "                      (repeatable; gravity, frame, compliance, patch, mooney, sag;\n"
         "                      V: starting parameters, default none)\n"
         "  --effect-rounds N   rounds of k fit + parameter step (default 4)\n"
-        "  --force             replace RUN if it exists\n"
+        "  --force             replace RUN if it exists (the old run is kept until the new\n"
+        "                      one has written its first row)\n"
         "Writes RUN/meta.json, iterations.csv (row by row), summary.json, k.txt, k.vtk,\n"
         "model.json (held-out split, effects and their fitted parameters).\n");
 }
@@ -187,6 +189,11 @@ int cmd_fit(int argc, char **argv)
     if ((ipopt_hessian || sqo.nopt) && o.update != ED_UPD_SQP)
         ed_die("fit: --ipopt-hessian and --ipopt-opt apply to the sqp update only (--method "
                "sqp-ipopt)");
+    if (sqo.nopt) {
+        ed_err e;
+        if (ed_sqp_check_options(sqo.opt, sqo.nopt, &e))
+            ed_die("fit: %s", e.msg);
+    }
     /* the default A depends on the (possibly overridden) forward solver */
     o.A = o.forward == ED_FWD_NEWTON ? 1 : 256;
     if (A > 0)
@@ -253,6 +260,8 @@ int cmd_fit(int argc, char **argv)
         if (!ed_gpu_available(gname, sizeof gname, &peak, why, sizeof why))
             ed_die("fit: --device gpu: %s", why);
     }
+    if (time_limit == 0)
+        ed_die("fit: --time-limit 0 is a zero budget (give S > 0, or leave it out for no limit)");
     if (o.iters == 0 && !(o.time_limit > 0))
         ed_die("fit: the budget is zero (--iters must be > 0, or give --time-limit S > 0)");
     if (target > 0)
@@ -364,12 +373,9 @@ int cmd_fit(int argc, char **argv)
 out:
     if (rc && ed_comm_rank() == 0)
         fprintf(stderr, "edbench: fit: %s\n", err.msg);
-    int opened = rf.csv != NULL;
-    ed_run_close(&rf);
     /* a fit refused or failed before its first row leaves no run behind
      * (one that fails later keeps its whole rows) */
-    if (rc && opened && rf.rows == 0)
-        ed_rm_rf(out);
+    ed_run_close(&rf, rc);
     ed_marker_split_free(ho, ds.nsamples);
     for (int f = 0; f < nfx; f++)
         ed_effect_free(&fx[f]);

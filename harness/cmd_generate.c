@@ -342,8 +342,10 @@ int cmd_generate(int argc, char **argv)
     ed_err err = {{0}};
     if (strcmp(name, "teddy") && strcmp(name, "skull") && strcmp(name, "cube"))
         ed_die("generate: unknown problem '%s' (teddy, skull or cube)", name);
-    if (ed_path_in_use(out) && !force)
-        ed_die("generate: %s already exists and is not empty (use --force to replace it)", out);
+    if (ed_path_in_use(out) && !force) {
+        ed_refuse_existing(out, &err);
+        ed_die("generate: %s", err.msg);
+    }
     if (ed_mkdir_p(o.cache_dir, &err))
         ed_die("generate: %s", err.msg);
 

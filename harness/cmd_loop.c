@@ -289,8 +289,10 @@ int cmd_loop(int argc, char **argv)
     snprintf(c.hs, sizeof c.hs, "%.6g", heldout);
     snprintf(c.ss, sizeof c.ss, "%lu", seed);
     ed_err err = {{0}};
-    if (ed_path_in_use(out) && !force)
-        ed_die("loop: %s already exists and is not empty (use --force to replace it)", out);
+    if (ed_path_in_use(out) && !force) {
+        ed_refuse_existing(out, &err);
+        ed_die("loop: %s", err.msg);
+    }
     if (force)
         ed_rm_rf(out);
     if (ed_mkdir_p(out, &err))

@@ -64,6 +64,15 @@ int ed_path_in_use(const char *path)
     return used;
 }
 
+int ed_refuse_existing(const char *path, ed_err *err)
+{
+    struct stat st;
+    if (stat(path, &st) == 0 && !S_ISDIR(st.st_mode))
+        return ed_errf(err, "%s: already exists and is not a folder (use --force to replace it)",
+                       path);
+    return ed_errf(err, "%s: already exists and is not empty (use --force to replace it)", path);
+}
+
 int ed_commit_dir(const char *tmp, const char *final, int replace, ed_err *err)
 {
     char aside[4200];
@@ -71,8 +80,7 @@ int ed_commit_dir(const char *tmp, const char *final, int replace, ed_err *err)
     struct stat st;
     if (stat(final, &st) == 0) {
         if (ed_path_in_use(final) && !replace)
-            return ed_errf(err, "%s: already exists and is not empty (use --force to replace it)",
-                           final);
+            return ed_refuse_existing(final, err);
         snprintf(aside, sizeof aside, "%s.old.%ld", final, (long)getpid());
         if (rename(final, aside) != 0)
             return ed_errf(err, "%s: cannot move aside: %s", final, strerror(errno));

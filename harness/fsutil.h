@@ -9,6 +9,9 @@ int ed_mkdir_p(const char *dir, ed_err *err);
 int ed_rm_rf(const char *path);
 /* 1 if path exists and is a non-empty directory or a file. */
 int ed_path_in_use(const char *path);
+/* The error for a path in use that may not be replaced: "already exists
+ * and is not empty", or "is not a folder" for a file. Returns -1. */
+int ed_refuse_existing(const char *path, ed_err *err);
 /* Renames a finished temporary folder to its final name; with replace, an
  * existing final folder is moved aside first and removed after. */
 int ed_commit_dir(const char *tmp, const char *final, int replace, ed_err *err);

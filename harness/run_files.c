@@ -2,6 +2,7 @@
 #include "run_files.h"
 
 #include <cholmod.h>
+#include <errno.h>
 #include <gsl/gsl_version.h>
 #include <jansson.h>
 #include <math.h>
@@ -24,20 +25,25 @@ static const char *csv_header = "iter,time_s,obj_inexact,obj_exact,grad_norm,ste
 int ed_run_open(ed_run_files *rf, const char *dir, int replace, ed_err *err)
 {
     memset(rf, 0, sizeof *rf);
-    snprintf(rf->dir, sizeof rf->dir, "%s", dir);
     if (ed_path_in_use(dir)) {
         if (!replace)
-            return ed_errf(err, "%s: already exists and is not empty (use --force to replace it)",
-                           dir);
-        ed_rm_rf(dir);
+            return ed_refuse_existing(dir, err);
+        snprintf(rf->aside, sizeof rf->aside, "%s.old.%ld", dir, (long)getpid());
+        if (rename(dir, rf->aside) != 0) {
+            rf->aside[0] = 0;
+            return ed_errf(err, "%s: cannot move the old run aside: %s", dir, strerror(errno));
+        }
     }
-    if (ed_mkdir_p(dir, err))
-        return -1;
+    /* from here on, ed_run_close may remove dir: it is new or moved aside */
+    snprintf(rf->dir, sizeof rf->dir, "%s", dir);
     char path[4200];
     snprintf(path, sizeof path, "%s/iterations.csv", dir);
-    rf->csv = fopen(path, "w");
-    if (!rf->csv)
-        return ed_errf(err, "%s: cannot write", path);
+    if (ed_mkdir_p(dir, err) || !(rf->csv = fopen(path, "w"))) {
+        if (!err->msg[0])
+            ed_errf(err, "%s: cannot write", path);
+        ed_run_close(rf, 1);
+        return -1;
+    }
     fputs(csv_header, rf->csv);
     fflush(rf->csv);
     return 0;
@@ -84,14 +90,25 @@ int ed_run_row(ed_run_files *rf, const ed_fit_row *r)
     fputs(buf, f);
     fflush(f);
     rf->rows++;
+    if (rf->aside[0]) {
+        ed_rm_rf(rf->aside);
+        rf->aside[0] = 0;
+    }
     return ferror(f) ? -1 : 0;
 }
 
-void ed_run_close(ed_run_files *rf)
+void ed_run_close(ed_run_files *rf, int failed)
 {
     if (rf->csv)
         fclose(rf->csv);
     rf->csv = NULL;
+    if (!failed || rf->rows > 0 || !rf->dir[0])
+        return;
+    ed_rm_rf(rf->dir);
+    if (rf->aside[0] && rename(rf->aside, rf->dir) != 0)
+        fprintf(stderr, "edbench: %s: cannot put the old run back (it is in %s): %s\n", rf->dir,
+                rf->aside, strerror(errno));
+    rf->aside[0] = 0;
 }
 
 static int write_json(const char *path, json_t *root, ed_err *err)

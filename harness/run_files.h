@@ -14,15 +14,19 @@
 typedef struct {
     FILE *csv;
     char dir[4096];
+    char aside[4200]; /* the replaced run, until this one has a row */
     int rows;
 } ed_run_files;
 
 /* Creates DIR (refusing a non-empty one unless replace) and opens
- * iterations.csv with its header. */
+ * iterations.csv with its header. A run that DIR held is moved aside
+ * and deleted only once the new run has written its first row. */
 int ed_run_open(ed_run_files *rf, const char *dir, int replace, ed_err *err);
 /* Writes and flushes one row (NaN/Inf fields are written empty). */
 int ed_run_row(ed_run_files *rf, const ed_fit_row *row);
-void ed_run_close(ed_run_files *rf);
+/* Closes iterations.csv. A run that failed (failed != 0) before its first
+ * row is removed, and the run it replaced, if any, is put back. */
+void ed_run_close(ed_run_files *rf, int failed);
 
 /* meta.json: command line, composition, options, build and machine. */
 int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method,

@@ -59,6 +59,12 @@ int fit_sqp(ed_fit_run *R);
  * naming the first option Ipopt refused. */
 int ed_sqp_apply_options(void *ipopt_problem, const char *const *opts, int nopts, ed_err *err);
 
+/* Checks "NAME=VALUE" strings as ed_sqp_apply_options would apply them,
+ * on a throwaway Ipopt problem, before any work: -1 with err naming the
+ * first option refused and Ipopt's reason, on one line (Ipopt's own
+ * output of the check is kept off standard output). */
+int ed_sqp_check_options(const char *const *opts, int nopts, ed_err *err);
+
 /* Ipopt's status as its enum name ("Solve_Succeeded", ...). */
 const char *ed_sqp_status_name(int status);
 

@@ -156,6 +156,39 @@ ok refuse --method type1-exact --eta 2
 ok refuse --method type1-exact --dual-step maybe
 ok refuse --method type1-exact --forward magic
 ok refuse --method type2-inexact --lbfgs --lbfgs-max-dk -0.1
+ok refuse --method type1-exact --time-limit 0
+ok refuse --method type1-exact --with-effect mooney=2
+ok refuse --method type1-exact --iters 2 -o --iters
+ok test ! -e ./--iters
+# -o naming a file: refused (status 1), the file kept, the message says why
+: >"$T/afile"
+"$ED" fit "$T/c4" --method type1-exact --iters 2 -o "$T/afile" 2>"$T/err"
+ok test $? -eq 1
+ok grep -q "is not a folder" "$T/err"
+ok test -f "$T/afile"
+# --force over a finished run whose replacement fails before its first
+# row (a huge force: x(0) fails) keeps the old run, file for file
+python3 - "$T/c4" "$T/c4huge" <<'PY'
+import shutil, sys
+shutil.copytree(sys.argv[1], sys.argv[2])
+p = sys.argv[2] + '/samples/000.txt'
+L = open(p).read().split('\n')
+i = [j for j, l in enumerate(L) if l.split()[:1] == ['forces']][0] + 1
+f = L[i].split()
+f[1] = '1e300'
+L[i] = ' '.join(f)
+open(p, 'w').write('\n'.join(L))
+PY
+"$ED" fit "$T/c4" --method type1-exact --iters 2 -o "$T/keep" -q
+before=$(cd "$T/keep" && md5sum ./*)
+"$ED" fit "$T/c4huge" --method type1-exact --iters 2 -o "$T/keep" --force -q 2>"$T/err"
+ok test $? -eq 1
+ok test "$(cd "$T/keep" && md5sum ./*)" = "$before"
+ok test -z "$(ls -d "$T"/keep.old.* 2>/dev/null)"
+# a replacement that writes rows does replace it
+"$ED" fit "$T/c4" --method type1-exact --iters 1 -o "$T/keep" --force -q
+ok test "$(awk 'END { print NR }' "$T/keep/iterations.csv")" -eq 3
+ok test -z "$(ls -d "$T"/keep.old.* 2>/dev/null)"
 # the thread count changes no number of a fit: every non-timing column of
 # iterations.csv is the same at 1 and 2 threads (sums over tets are added
 # per vertex in tet order), for L-BFGS (which would amplify a last-bit

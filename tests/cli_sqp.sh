@@ -130,11 +130,17 @@ else
 fi
 
 # ---- errors --------------------------------------------------------------------
-if "$EDBENCH" fit "$W/cube" --method sqp-ipopt --iters 3 --ipopt-opt no_such_option=1 -o "$W/e1" >"$W/e1.log" 2>&1; then
-    bad "unknown Ipopt option refused"
-else
-    check "unknown Ipopt option refused with its name" grep -q "no_such_option" "$W/e1.log"
-fi
+# refused while the options are read: status 2, one line on stderr with
+# Ipopt's reason, nothing on stdout, no run folder
+ipopt_refused() { # ipopt_refused OPT REGEX
+    "$EDBENCH" fit "$W/cube" --method sqp-ipopt --iters 3 --ipopt-opt "$1" -o "$W/e1" >"$W/e1.out" 2>"$W/e1.err"
+    local rc=$?
+    [ $rc -eq 2 ] && [ "$(wc -l <"$W/e1.err")" -eq 1 ] && grep -Eq -- "$2" "$W/e1.err" &&
+        [ ! -s "$W/e1.out" ] && [ ! -e "$W/e1" ]
+}
+check "unknown Ipopt option refused with its name" ipopt_refused no_such_option=1 "no_such_option.*not a valid option"
+check "bad Ipopt string value refused" ipopt_refused mu_strategy=bogus '"bogus" is not a valid setting'
+check "out-of-range Ipopt number refused" ipopt_refused tol=-1 '"-1" is not a valid setting for Option: tol'
 if "$EDBENCH" fit "$W/cube" --method sqp-ipopt --ipopt-opt tol -o "$W/e2" >"$W/e2.log" 2>&1; then
     bad "--ipopt-opt without '=' refused"
 else

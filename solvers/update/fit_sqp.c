@@ -308,6 +308,73 @@ int ed_sqp_apply_options(void *problem, const char *const *opts, int nopts, ed_e
     return 0;
 }
 
+/* Ipopt's explanation, written to standard output while stdout pointed at
+ * cap, as one line of at most n - 1 characters */
+static void captured_line(FILE *cap, char *out, size_t n)
+{
+    size_t l = 0;
+    int c, space = 0;
+    rewind(cap);
+    while ((c = fgetc(cap)) != EOF && l + 1 < n) {
+        if (c == '\n' || c == '\r' || c == '\t' || c == ' ') {
+            space = l > 0;
+            continue;
+        }
+        if (space && l + 2 < n)
+            out[l++] = ' ';
+        space = 0;
+        out[l++] = (char)c;
+    }
+    out[l] = 0;
+    /* the reason only: the last of Ipopt's messages (a Num attempt follows
+     * a refused Int one), without the option's documentation ("###") */
+    static const char *const starts[] = {"Tried to set Option:", "Setting:"};
+    char *last = out;
+    for (size_t w = 0; w < sizeof starts / sizeof *starts; w++)
+        for (char *p = strstr(out, starts[w]); p; p = strstr(p + 1, starts[w]))
+            last = p > last ? p : last;
+    memmove(out, last, strlen(last) + 1);
+    char *doc = strstr(out, " ###");
+    if (doc)
+        *doc = 0;
+}
+
+int ed_sqp_check_options(const char *const *opts, int nopts, ed_err *err)
+{
+    if (nopts == 0)
+        return 0;
+    Number lo = 0, hi = 1;
+    IpoptProblem P = CreateIpoptProblem(1, &lo, &hi, 0, NULL, NULL, 0, 0, 0, cb_f, cb_g, cb_grad_f,
+                                        cb_jac_g, cb_h);
+    if (!P)
+        return ed_errf(err, "sqp: Ipopt refused a one-variable test problem");
+    int rc = 0;
+    for (int i = 0; i < nopts && !rc; i++) {
+        fflush(stdout);
+        FILE *cap = tmpfile();
+        int saved = cap ? dup(STDOUT_FILENO) : -1;
+        if (saved >= 0 && dup2(fileno(cap), STDOUT_FILENO) < 0) {
+            close(saved);
+            saved = -1;
+        }
+        rc = ed_sqp_apply_options(P, &opts[i], 1, err);
+        fflush(stdout);
+        if (saved >= 0) {
+            dup2(saved, STDOUT_FILENO);
+            close(saved);
+        }
+        char why[600] = "";
+        if (rc && saved >= 0)
+            captured_line(cap, why, sizeof why);
+        if (rc && why[0])
+            ed_errf(err, "--ipopt-opt %s: Ipopt %s says: %s", opts[i], EDBENCH_IPOPT_VERSION, why);
+        if (cap)
+            fclose(cap);
+    }
+    FreeIpoptProblem(P);
+    return rc;
+}
+
 /* peak resident set size of this process in bytes (0 if unknown) */
 static double peak_rss_bytes(void)
 {
