@@ -142,6 +142,12 @@ int cmd_fit(int argc, char **argv)
                 ed_die("fit: at most %d effects", ED_FX_COUNT);
             if (ed_effect_parse_spec(wfx, &fx[nfx], &e))
                 ed_die("fit: --with-effect: %s", e.msg);
+            /* returned, not ed_die: loop calls cmd_fit with fitted values
+             * and skips a refit that fails */
+            if (ed_effect_check_value(fx[nfx].id, ed_effect_value(fx[nfx].id, fx[nfx].theta), &e)) {
+                fprintf(stderr, "edbench: fit: --with-effect: %s\n", e.msg);
+                return 2;
+            }
             for (int f = 0; f < nfx; f++)
                 if (fx[f].id == fx[nfx].id)
                     ed_die("fit: --with-effect %s given twice", ed_effect_get_info(fx[f].id)->name);
@@ -341,7 +347,8 @@ int cmd_fit(int argc, char **argv)
     sys.distributed = nranks > 1;
     sys.sample_first = rank;
     sys.sample_stride = nranks;
-    if (rank == 0 && ed_run_open(&rf, out, force, &err))
+    /* rank 0 writes the run folder; the others must not go on alone */
+    if (ed_comm_agree(rank == 0 ? ed_run_open(&rf, out, force, &err) : 0, &err))
         goto out;
     char *sqp_meta = o.update == ED_UPD_SQP ? ed_sqp_meta_json(&o.sqp, &sys, o.iters) : NULL;
     int mrc = rank == 0 && ed_run_write_meta(out, argc + 1, argv - 1, mname, &o, &ds,
@@ -350,7 +357,7 @@ int cmd_fit(int argc, char **argv)
                                                         : NULL,
                                              &err);
     free(sqp_meta);
-    if (mrc)
+    if (ed_comm_agree(mrc ? -1 : 0, &err))
         goto out;
     ed_log(1, "fit: %s on %s (%d tets, %d samples): forward=%s adjoint=%s update=%s %s", mname, dir,
            nt, ds.nsamples, ed_forward_name(o.forward), ed_adjoint_name(o.adjoint),

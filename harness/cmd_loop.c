@@ -219,6 +219,8 @@ static void clamp_start(ed_effect *e, const ed_mesh *mesh)
         t[0] = 1;
     else if (e->id == ED_FX_PATCH && !(t[0] >= edge))
         t[0] = edge;
+    else if (e->id == ED_FX_SAG && !(t[0] >= 0))
+        t[0] = 0;
 }
 
 static void fill_row(stage_row *row, int effect, const ed_diag_result *r, const ed_run_model *m)
@@ -293,10 +295,15 @@ int cmd_loop(int argc, char **argv)
         ed_refuse_existing(out, &err);
         ed_die("loop: %s", err.msg);
     }
-    if (force)
-        ed_rm_rf(out);
-    if (ed_mkdir_p(out, &err))
+    /* a replaced folder is kept aside until stage 0 has been fitted */
+    char aside[4200] = "";
+    if (force && ed_path_in_use(out) && ed_move_aside(out, aside, sizeof aside, &err))
         ed_die("loop: %s", err.msg);
+    if (ed_mkdir_p(out, &err)) {
+        if (aside[0])
+            rename(aside, out);
+        ed_die("loop: %s", err.msg);
+    }
 
     stage_row st[ED_FX_COUNT + 1];
     memset(st, 0, sizeof st);
@@ -308,8 +315,17 @@ int cmd_loop(int argc, char **argv)
     ed_run_model m;
     snprintf(dir, sizeof dir, "%s/stage0", out);
     ed_log(1, "loop: stage 0: fit of the declared model");
-    if (fit_and_diagnose(&c, dir, model, 0, &r, &m, &err))
+    if (fit_and_diagnose(&c, dir, model, 0, &r, &m, &err)) {
+        if (aside[0]) {
+            ed_rm_rf(out);
+            if (rename(aside, out) != 0)
+                fprintf(stderr, "edbench: loop: %s: cannot put the old folder back (it is in %s)\n",
+                        out, aside);
+        }
         goto fail;
+    }
+    if (aside[0])
+        ed_rm_rf(aside);
     /* a declared sigma holds for every stage; an estimated one (the
      * held-out RMS, an upper bound) is re-estimated at each stage, as the
      * effects added take their part out of the held-out residual */
@@ -440,8 +456,12 @@ int cmd_loop(int argc, char **argv)
         model[nmodel].id = id;
         for (int f = 0; f < m.nfx; f++)
             for (int g = 0; g <= nmodel; g++)
-                if (model[g].id == m.fx[f].id)
+                if (model[g].id == m.fx[f].id) {
+                    /* the next stage starts from the fitted values, inside
+                     * the ranges that fit's --with-effect accepts */
                     memcpy(model[g].theta, m.fx[f].theta, sizeof model[g].theta);
+                    clamp_start(&model[g], &m.ds.mesh);
+                }
         nmodel++;
         fill_row(&st[ns++], id, &r, &m);
         ed_log(1,

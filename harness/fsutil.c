@@ -73,6 +73,26 @@ int ed_refuse_existing(const char *path, ed_err *err)
     return ed_errf(err, "%s: already exists and is not empty (use --force to replace it)", path);
 }
 
+int ed_move_aside(const char *path, char *aside, size_t n, ed_err *err)
+{
+    struct stat st;
+    /* a name nothing holds: a killed run may have left PATH.old.PID behind */
+    for (int i = 0; i < 100; i++) {
+        if (i == 0)
+            snprintf(aside, n, "%s.old.%ld", path, (long)getpid());
+        else
+            snprintf(aside, n, "%s.old.%ld.%d", path, (long)getpid(), i);
+        if (lstat(aside, &st) != 0)
+            break;
+    }
+    if (rename(path, aside) != 0) {
+        int e = errno;
+        aside[0] = 0;
+        return ed_errf(err, "%s: cannot move the old folder aside: %s", path, strerror(e));
+    }
+    return 0;
+}
+
 int ed_commit_dir(const char *tmp, const char *final, int replace, ed_err *err)
 {
     char aside[4200];
@@ -81,9 +101,8 @@ int ed_commit_dir(const char *tmp, const char *final, int replace, ed_err *err)
     if (stat(final, &st) == 0) {
         if (ed_path_in_use(final) && !replace)
             return ed_refuse_existing(final, err);
-        snprintf(aside, sizeof aside, "%s.old.%ld", final, (long)getpid());
-        if (rename(final, aside) != 0)
-            return ed_errf(err, "%s: cannot move aside: %s", final, strerror(errno));
+        if (ed_move_aside(final, aside, sizeof aside, err))
+            return -1;
     }
     if (rename(tmp, final) != 0) {
         int e = errno;

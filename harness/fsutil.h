@@ -2,6 +2,8 @@
 #ifndef ED_FSUTIL_H
 #define ED_FSUTIL_H
 
+#include <stddef.h>
+
 #include "err.h"
 
 int ed_mkdir_p(const char *dir, ed_err *err);
@@ -12,6 +14,9 @@ int ed_path_in_use(const char *path);
 /* The error for a path in use that may not be replaced: "already exists
  * and is not empty", or "is not a folder" for a file. Returns -1. */
 int ed_refuse_existing(const char *path, ed_err *err);
+/* Renames path to a free name PATH.old.PID[.N], written to aside (n bytes);
+ * -1 with err (and aside empty) if it cannot. */
+int ed_move_aside(const char *path, char *aside, size_t n, ed_err *err);
 /* Renames a finished temporary folder to its final name; with replace, an
  * existing final folder is moved aside first and removed after. */
 int ed_commit_dir(const char *tmp, const char *final, int replace, ed_err *err);

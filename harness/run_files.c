@@ -22,25 +22,45 @@ char *openblas_get_config(void);
 static const char *csv_header = "iter,time_s,obj_inexact,obj_exact,grad_norm,step,step_up,A,B,eta,"
                                 "backtracks,k_rel_err,forward_s,adjoint_s,event,tau3\n";
 
-int ed_run_open(ed_run_files *rf, const char *dir, int replace, ed_err *err)
+int ed_run_open(ed_run_files *rf, const char *dir_arg, int replace, ed_err *err)
 {
     memset(rf, 0, sizeof *rf);
+    /* "run/" is "run": the aside name must not fall inside the folder */
+    size_t n = strlen(dir_arg);
+    while (n > 1 && dir_arg[n - 1] == '/')
+        n--;
+    char dir[sizeof rf->dir];
+    if (n == 0)
+        return ed_errf(err, "-o: empty folder name");
+    if (n + 64 >= sizeof dir) /* room for the aside suffix and the file names */
+        return ed_errf(err, "%.60s...: path too long", dir_arg);
+    memcpy(dir, dir_arg, n);
+    dir[n] = 0;
+    struct stat st;
+    int existed = stat(dir, &st) == 0;
     if (ed_path_in_use(dir)) {
         if (!replace)
             return ed_refuse_existing(dir, err);
-        snprintf(rf->aside, sizeof rf->aside, "%s.old.%ld", dir, (long)getpid());
-        if (rename(dir, rf->aside) != 0) {
-            rf->aside[0] = 0;
-            return ed_errf(err, "%s: cannot move the old run aside: %s", dir, strerror(errno));
-        }
+        if (ed_move_aside(dir, rf->aside, sizeof rf->aside, err))
+            return -1;
+        existed = 0;
     }
-    /* from here on, ed_run_close may remove dir: it is new or moved aside */
+    if (ed_mkdir_p(dir, err)) {
+        if (rf->aside[0] && rename(rf->aside, dir) != 0)
+            fprintf(stderr, "edbench: %s: cannot put the old run back (it is in %s)\n", dir,
+                    rf->aside);
+        rf->aside[0] = 0;
+        return -1;
+    }
+    /* from here on, ed_run_close may empty dir: this run made it, or it
+     * was an empty folder */
     snprintf(rf->dir, sizeof rf->dir, "%s", dir);
-    char path[4200];
+    rf->created = !existed;
+    char path[sizeof rf->dir + 32];
     snprintf(path, sizeof path, "%s/iterations.csv", dir);
-    if (ed_mkdir_p(dir, err) || !(rf->csv = fopen(path, "w"))) {
-        if (!err->msg[0])
-            ed_errf(err, "%s: cannot write", path);
+    rf->csv = fopen(path, "w");
+    if (!rf->csv) {
+        ed_errf(err, "%s: cannot write: %s", path, strerror(errno));
         ed_run_close(rf, 1);
         return -1;
     }
@@ -102,12 +122,17 @@ void ed_run_close(ed_run_files *rf, int failed)
     if (rf->csv)
         fclose(rf->csv);
     rf->csv = NULL;
-    if (!failed || rf->rows > 0 || !rf->dir[0])
-        return;
-    ed_rm_rf(rf->dir);
-    if (rf->aside[0] && rename(rf->aside, rf->dir) != 0)
-        fprintf(stderr, "edbench: %s: cannot put the old run back (it is in %s): %s\n", rf->dir,
-                rf->aside, strerror(errno));
+    if (failed && rf->rows == 0 && rf->dir[0]) {
+        ed_rm_rf(rf->dir);
+        if (!rf->created)
+            mkdir(rf->dir, 0755); /* the empty folder given stays, empty */
+        if (rf->aside[0] && rename(rf->aside, rf->dir) != 0)
+            fprintf(stderr, "edbench: %s: cannot put the old run back (it is in %s): %s\n", rf->dir,
+                    rf->aside, strerror(errno));
+    } else if (rf->aside[0]) {
+        ed_rm_rf(rf->aside);
+    }
+    rf->dir[0] = 0;
     rf->aside[0] = 0;
 }
 

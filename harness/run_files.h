@@ -15,6 +15,7 @@ typedef struct {
     FILE *csv;
     char dir[4096];
     char aside[4200]; /* the replaced run, until this one has a row */
+    int created;      /* dir was made by this run (else: an empty folder given) */
     int rows;
 } ed_run_files;
 
@@ -25,7 +26,8 @@ int ed_run_open(ed_run_files *rf, const char *dir, int replace, ed_err *err);
 /* Writes and flushes one row (NaN/Inf fields are written empty). */
 int ed_run_row(ed_run_files *rf, const ed_fit_row *row);
 /* Closes iterations.csv. A run that failed (failed != 0) before its first
- * row is removed, and the run it replaced, if any, is put back. */
+ * row is removed, and the run it replaced, if any, is put back. Safe to
+ * call twice. */
 void ed_run_close(ed_run_files *rf, int failed);
 
 /* meta.json: command line, composition, options, build and machine. */

@@ -71,8 +71,7 @@ int ed_effect_parse_spec(const char *spec, ed_effect *fx, ed_err *err)
     }
     if (*p)
         return ed_errf(err, "effect %s: unexpected text '%s'", in->name, p);
-    /* the ranges that generate --effect enforces, checked before any work */
-    return ed_effect_check_value(fx->id, ed_effect_value(fx->id, fx->theta), err);
+    return 0;
 }
 
 double ed_fx_fd_step(const ed_dataset *ds, ed_effect *fx, int i)

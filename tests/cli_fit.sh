@@ -168,17 +168,7 @@ ok grep -q "is not a folder" "$T/err"
 ok test -f "$T/afile"
 # --force over a finished run whose replacement fails before its first
 # row (a huge force: x(0) fails) keeps the old run, file for file
-python3 - "$T/c4" "$T/c4huge" <<'PY'
-import shutil, sys
-shutil.copytree(sys.argv[1], sys.argv[2])
-p = sys.argv[2] + '/samples/000.txt'
-L = open(p).read().split('\n')
-i = [j for j, l in enumerate(L) if l.split()[:1] == ['forces']][0] + 1
-f = L[i].split()
-f[1] = '1e300'
-L[i] = ' '.join(f)
-open(p, 'w').write('\n'.join(L))
-PY
+python3 "$(dirname "$0")/huge_force_copy.py" "$T/c4" "$T/c4huge"
 "$ED" fit "$T/c4" --method type1-exact --iters 2 -o "$T/keep" -q
 before=$(cd "$T/keep" && md5sum ./*)
 "$ED" fit "$T/c4huge" --method type1-exact --iters 2 -o "$T/keep" --force -q 2>"$T/err"
@@ -189,6 +179,10 @@ ok test -z "$(ls -d "$T"/keep.old.* 2>/dev/null)"
 "$ED" fit "$T/c4" --method type1-exact --iters 1 -o "$T/keep" --force -q
 ok test "$(awk 'END { print NR }' "$T/keep/iterations.csv")" -eq 3
 ok test -z "$(ls -d "$T"/keep.old.* 2>/dev/null)"
+# "keep/" names the same folder (the old run is not moved inside itself)
+"$ED" fit "$T/c4" --method type1-exact --iters 1 -o "$T/keep/" --force -q
+ok test $? -eq 0
+ok test -z "$(ls -d "$T"/keep.old.* "$T"/keep/.old.* 2>/dev/null)"
 # the thread count changes no number of a fit: every non-timing column of
 # iterations.csv is the same at 1 and 2 threads (sums over tets are added
 # per vertex in tet order), for L-BFGS (which would amplify a last-bit

@@ -68,5 +68,13 @@ ok expect_fail 2 fit "$T/c1" --method type1-exact --with-effect wind -o "$T/x1"
 ok expect_fail 2 fit "$T/c1" --method type1-exact --with-effect gravity=1,2 -o "$T/x2"
 ok expect_fail 2 fit "$T/c1" --method type1-exact --heldout 0.95 -o "$T/x3"
 ok test ! -e "$T/x1" -a ! -e "$T/x2" -a ! -e "$T/x3" -a ! -e "$T/lx"
+# --force over the loop folder lf with a dataset whose stage 0 fails (a
+# huge force): lf is kept as it was
+python3 "$(dirname "$0")/huge_force_copy.py" "$T/c1" "$T/huge"
+before=$(cd "$T/lf" && find . -type f -exec md5sum {} + | sort)
+"$ED" loop "$T/huge" --method type1-exact --iters 2 -o "$T/lf" --force -q >"$T/out" 2>"$T/err"
+ok test $? -ne 0
+ok test "$(cd "$T/lf" && find . -type f -exec md5sum {} + | sort)" = "$before"
+ok test -z "$(ls -d "$T"/lf.old.* 2>/dev/null)"
 echo "$pass passed, $fail failed"
 [ $fail -eq 0 ]

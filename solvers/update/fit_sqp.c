@@ -368,6 +368,9 @@ int ed_sqp_check_options(const char *const *opts, int nopts, ed_err *err)
             captured_line(cap, why, sizeof why);
         if (rc && why[0])
             ed_errf(err, "--ipopt-opt %s: Ipopt %s says: %s", opts[i], EDBENCH_IPOPT_VERSION, why);
+        else if (rc && saved >= 0) /* its output was caught, and held no reason */
+            ed_errf(err, "--ipopt-opt %s: Ipopt %s refused the option or its value", opts[i],
+                    EDBENCH_IPOPT_VERSION);
         if (cap)
             fclose(cap);
     }
