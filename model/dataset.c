@@ -135,9 +135,9 @@ int ed_sample_copy(ed_sample *dst, const ed_sample *src)
 int ed_sample_read(const char *path, const ed_mesh *m, ed_sample *s, ed_err *err)
 {
     memset(s, 0, sizeof *s);
-    line_reader lr = {.f = fopen(path, "r"), .path = path};
+    line_reader lr = {.f = ed_fopen_read(path, err), .path = path};
     if (!lr.f)
-        return ed_errf(err, "%s: cannot open: %s", path, strerror(errno));
+        return -1;
     int rc = -1;
     double v[4];
     if (section_header(&lr, "forces", &s->nforce, err))
@@ -239,9 +239,9 @@ int ed_sample_write(const char *path, const ed_sample *s, ed_err *err)
 static int read_k_values(const char *path, int nt, double *k, double **kall, int *nread,
                          ed_err *err)
 {
-    line_reader lr = {.f = fopen(path, "r"), .path = path};
+    line_reader lr = {.f = ed_fopen_read(path, err), .path = path};
     if (!lr.f)
-        return ed_errf(err, "%s: cannot open: %s", path, strerror(errno));
+        return -1;
     int n = 0, cap = 0, rc = 0;
     char *l;
     while ((l = next_line(&lr))) {
@@ -408,7 +408,11 @@ static int check_orientation(const ed_mesh *m, const char *node_path, const char
 static int load_problem_json(const char *path, ed_dataset *ds, json_t **out, ed_err *err)
 {
     json_error_t je;
-    json_t *root = json_load_file(path, 0, &je);
+    FILE *f = ed_fopen_read(path, err);
+    if (!f)
+        return -1;
+    json_t *root = json_loadf(f, 0, &je);
+    fclose(f);
     if (!root)
         return ed_errf(err, "%s:%d: %s", path, je.line > 0 ? je.line : 1, je.text);
     *out = root;

@@ -27,10 +27,8 @@ static int lr_open(lreader *r, const char *path, ed_err *err)
 {
     memset(r, 0, sizeof *r);
     r->path = path;
-    r->f = fopen(path, "r");
-    if (!r->f)
-        return ed_errf(err, "%s: cannot open: %s", path, strerror(errno));
-    return 0;
+    r->f = ed_fopen_read(path, err);
+    return r->f ? 0 : -1;
 }
 
 static void lr_close(lreader *r)

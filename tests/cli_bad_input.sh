@@ -244,6 +244,12 @@ edit('json_k_initial_outside', 'problem.json',
      js(lambda d: d.__setitem__('k_initial', 10 * d['k_range'][1])))
 edit('sample_extra_field', 'samples/000.txt', lambda L: L.__setitem__(first(L, 'forces') + 1,
                                                                      L[first(L, 'forces') + 1] + ' 7'))
+# a folder where a sample file should be
+d = os.path.join(BAD, 'sample_is_folder')
+shutil.copytree(D, d)
+os.remove(os.path.join(d, 'samples', '001.txt'))
+os.mkdir(os.path.join(d, 'samples', '001.txt'))
+os.mkdir(os.path.join(BAD, 'k_folder'))
 # tet 1 once more, as tet nt + 1: its inner faces are shared by three tets
 def duplicate_tet(L):
     nt = int(L[0].split()[0])
@@ -296,6 +302,7 @@ check_dataset "problem.json with a negative tau2" "$B/json_negative_tau" 'proble
 check_dataset "problem.json with a negative density" "$B/json_negative_density" 'problem\.json:[0-9]+:' "'density' must be >= 0"
 check_dataset "problem.json with k_initial outside k_range" "$B/json_k_initial_outside" 'problem\.json:[0-9]+:' 'k_range'
 check_dataset "sample force line with a fourth number" "$B/sample_extra_field" 'samples/000\.txt:3:' "unexpected text '7'$"
+check_dataset "a folder in place of a sample file" "$B/sample_is_folder" 'samples/001\.txt: is a folder, not a file'
 check_dataset "mesh.ele face shared by three tets" "$B/ele_face_shared_by_3" 'mesh\.ele:[0-9]+:' 'shared by 3 tets'
 
 expect_fail "info on a missing folder" "1 2" 'nonexistent' '' -- "$ED" info "$W/nonexistent"
@@ -306,6 +313,7 @@ expect_fail "gradcheck --k with too few values" "1 2" 'k_short\.txt:[0-9]+:' '' 
 expect_fail "simulate --k with a NaN" "1 2" 'k_nan\.txt:31:' '' -- "$ED" simulate "$D" --k "$B/k_nan.txt"
 expect_fail "simulate --k with a negative value" "1 2" 'k_negative\.txt:31:' 'positive' -- "$ED" simulate "$D" --k "$B/k_negative.txt"
 expect_fail "simulate --k with a zero" "1 2" 'k_zero\.txt:31:' 'positive' -- "$ED" simulate "$D" --k "$B/k_zero.txt"
+expect_fail "simulate --k naming a folder" "1 2" 'k_folder: is a folder, not a file' '' -- "$ED" simulate "$D" --k "$B/k_folder"
 expect_fail "simulate --k with two numbers on a line" "1 2" 'k_two\.txt:31:' "unexpected text '2'$" -- "$ED" simulate "$D" --k "$B/k_two.txt"
 expect_fail "simulate --k missing file" "1 2" 'no_such_k\.txt' '' -- "$ED" simulate "$D" --k "$W/no_such_k.txt"
 
