@@ -132,6 +132,27 @@ int ed_sample_copy(ed_sample *dst, const ed_sample *src)
     return 0;
 }
 
+/* Line q (0-based) of a section of count lines: NULL with err when the file
+ * ends, or when the next section's header comes, before count lines. */
+static char *section_line(line_reader *lr, const char *section, int q, int count, ed_err *err)
+{
+    char *l = next_line(lr);
+    if (!l) {
+        ed_errf(err, "%s:%d: truncated: %d of %d %s", lr->path, lr->line, q, count, section);
+        return NULL;
+    }
+    static const char *const headers[] = {"forces", "springs", "markers"};
+    for (size_t h = 0; h < sizeof headers / sizeof *headers; h++) {
+        size_t n = strlen(headers[h]);
+        if (strncmp(l, headers[h], n) == 0 && (isspace((unsigned char)l[n]) || !l[n])) {
+            ed_errf(err, "%s:%d: '%s' section ends after %d lines, its header says %d", lr->path,
+                    lr->line, section, q, count);
+            return NULL;
+        }
+    }
+    return l;
+}
+
 int ed_sample_read(const char *path, const ed_mesh *m, ed_sample *s, ed_err *err)
 {
     memset(s, 0, sizeof *s);
@@ -147,11 +168,9 @@ int ed_sample_read(const char *path, const ed_mesh *m, ed_sample *s, ed_err *err
     if (!s->force_v || !s->force)
         goto done;
     for (int q = 0; q < s->nforce; q++) {
-        char *l = next_line(&lr);
-        if (!l) {
-            ed_errf(err, "%s:%d: truncated: %d of %d forces", path, lr.line, q, s->nforce);
+        char *l = section_line(&lr, "forces", q, s->nforce, err);
+        if (!l)
             goto done;
-        }
         if (parse_vertex(&lr, &l, m, &s->force_v[q], err) || parse_doubles(&lr, l, v, 3, err))
             goto done;
         memcpy(s->force + 3 * q, v, 3 * sizeof(double));
@@ -164,11 +183,9 @@ int ed_sample_read(const char *path, const ed_mesh *m, ed_sample *s, ed_err *err
     if (!s->spring_v || !s->anchor || !s->stiffness)
         goto done;
     for (int q = 0; q < s->nspring; q++) {
-        char *l = next_line(&lr);
-        if (!l) {
-            ed_errf(err, "%s:%d: truncated: %d of %d springs", path, lr.line, q, s->nspring);
+        char *l = section_line(&lr, "springs", q, s->nspring, err);
+        if (!l)
             goto done;
-        }
         if (parse_vertex(&lr, &l, m, &s->spring_v[q], err) || parse_doubles(&lr, l, v, 4, err))
             goto done;
         if (!(v[3] >= 0)) {
@@ -185,11 +202,9 @@ int ed_sample_read(const char *path, const ed_mesh *m, ed_sample *s, ed_err *err
     if (!s->marker_v || !s->marker)
         goto done;
     for (int q = 0; q < s->nmarker; q++) {
-        char *l = next_line(&lr);
-        if (!l) {
-            ed_errf(err, "%s:%d: truncated: %d of %d markers", path, lr.line, q, s->nmarker);
+        char *l = section_line(&lr, "markers", q, s->nmarker, err);
+        if (!l)
             goto done;
-        }
         if (parse_vertex(&lr, &l, m, &s->marker_v[q], err) || parse_doubles(&lr, l, v, 3, err))
             goto done;
         memcpy(s->marker + 3 * q, v, 3 * sizeof(double));
@@ -481,6 +496,8 @@ static int load_problem_json(const char *path, ed_dataset *ds, json_t **out, ed_
 int ed_dataset_load(const char *dir, ed_dataset *ds, ed_err *err)
 {
     memset(ds, 0, sizeof *ds);
+    if (!dir[0]) /* "" would read /problem.json */
+        return ed_errf(err, "the dataset folder name is empty");
     snprintf(ds->dir, sizeof ds->dir, "%s", dir);
     char path[4200], p2[4200];
     json_t *root = NULL;

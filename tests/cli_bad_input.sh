@@ -227,6 +227,8 @@ edit('sample_force_range', 'samples/000.txt', lambda L: field(L, first(L, 'force
 edit('sample_trailing', 'samples/002.txt', lambda L: L.append('1 2 3 4'))
 edit('sample_spring_count', 'samples/000.txt',
      lambda L: field(L, first(L, 'springs'), 1, str(int(L[first(L, 'springs')].split()[1]) + 1)))
+edit('sample_force_count', 'samples/000.txt',
+     lambda L: field(L, first(L, 'forces'), 1, str(int(L[first(L, 'forces')].split()[1]) + 1)))
 edit('sample_negative_spring', 'samples/000.txt', lambda L: field(L, first(L, 'springs') + 1, 4, '-1'))
 edit('sample_missing', 'problem.json', js(lambda d: d.__setitem__('samples', 5)))
 
@@ -290,6 +292,7 @@ check_dataset "sample marker vertex out of range" "$B/sample_range" "samples/001
 check_dataset "sample force vertex negative" "$B/sample_force_range" 'samples/000\.txt:3:'
 check_dataset "sample with text after the markers" "$B/sample_trailing" "samples/002\\.txt:$((NL + 1)):"
 check_dataset "sample spring count larger than its lines" "$B/sample_spring_count" 'samples/000\.txt:[0-9]+:'
+check_dataset "sample force count larger than its lines" "$B/sample_force_count" 'samples/000\.txt:[0-9]+:' "'forces' section ends after"
 check_dataset "sample with a negative spring stiffness" "$B/sample_negative_spring" 'samples/000\.txt:[0-9]+:'
 check_dataset "problem.json declares more samples than exist" "$B/sample_missing" 'samples/003\.txt'
 
