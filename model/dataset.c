@@ -363,24 +363,50 @@ void ed_dataset_free(ed_dataset *ds)
     memset(ds, 0, sizeof *ds);
 }
 
+/* The error for tet t, ratio times the median volume: it names the
+ * vertex farthest from the other three, the likely misplaced one. */
+static int misplaced_vertex(const ed_mesh *m, int t, double ratio, const char *node_path,
+                            ed_err *err)
+{
+    const int *tv = m->tet + 4 * t;
+    int worst = tv[0];
+    double dmax = -1;
+    for (int a = 0; a < 4; a++) {
+        double c[3] = {0, 0, 0}, d = 0;
+        for (int b = 0; b < 4; b++)
+            for (int i = 0; b != a && i < 3; i++)
+                c[i] += m->X[3 * tv[b] + i] / 3;
+        for (int i = 0; i < 3; i++) /* max norm: a square would overflow at 1e200 */
+            d = fmax(d, fabs(m->X[3 * tv[a] + i] - c[i]));
+        if (d > dmax) {
+            dmax = d;
+            worst = tv[a];
+        }
+    }
+    long vi = worst + m->index_base;
+    return ed_errf(err, "%s:%d: vertex %ld makes tet %ld %.3g times the median volume (misplaced?)",
+                   node_path, ed_tetgen_line_of(node_path, vi), vi, (long)t + m->index_base,
+                   fabs(ratio));
+}
+
 /* A mesh whose tets are all negatively oriented follows the other
  * convention and is flipped silently by ed_mesh_prepare; a mesh that mixes
  * orientations has inverted tets, which is an error. */
 static int check_orientation(const ed_mesh *m, const char *node_path, const char *ele_path,
                              ed_err *err)
 {
-    /* degenerate tets and vertices that no tet uses (a singular system) */
-    double vmean = 0;
-    for (int t = 0; t < m->nt; t++)
-        vmean += fabs(ed_tet_signed_volume(m->X, m->tet + 4 * t));
-    vmean /= m->nt > 0 ? m->nt : 1;
+    /* degenerate tets and vertices that no tet uses (a singular system);
+     * against the median volume, which a misplaced vertex does not move */
+    double vmed = ed_mesh_median_volume(m);
     for (int t = 0; t < m->nt; t++) {
         double v = ed_tet_signed_volume(m->X, m->tet + 4 * t);
-        if (!(fabs(v) > 1e-14 * vmean)) {
+        if (!(fabs(v) > 1e-14 * vmed)) {
             long idx = t + m->index_base;
-            return ed_errf(err, "%s:%d: tet %ld is degenerate (volume %.3g, mean %.3g)", ele_path,
-                           ed_tetgen_line_of(ele_path, idx), idx, v, vmean);
+            return ed_errf(err, "%s:%d: tet %ld is degenerate (volume %.3g, median %.3g)", ele_path,
+                           ed_tetgen_line_of(ele_path, idx), idx, v, vmed);
         }
+        if (fabs(v) > 1e12 * vmed) /* no mesher grades sizes by 1e4 per length */
+            return misplaced_vertex(m, t, v / vmed, node_path, err);
     }
     char *used = calloc((size_t)m->nv, 1);
     if (used) {

@@ -107,10 +107,33 @@ static void inverse_cols(const double *a, const double *b, const double *c, doub
     }
 }
 
-/* ":LINE" of the file src that defines tet idx, or "" when src is a label */
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+double ed_mesh_median_volume(const ed_mesh *m)
+{
+    if (m->nt < 1)
+        return 0;
+    double *v = malloc(sizeof(double) * (size_t)m->nt);
+    if (!v)
+        return 0;
+    for (int t = 0; t < m->nt; t++)
+        v[t] = fabs(ed_tet_signed_volume(m->X, m->tet + 4 * t));
+    qsort(v, (size_t)m->nt, sizeof *v, cmp_double);
+    double med = v[m->nt / 2];
+    free(v);
+    return med;
+}
+
+/* ":LINE" of the .ele file src that defines tet idx, or "" when src is a
+ * label or another file */
 static const char *line_suffix(const char *src, long idx, char *buf, size_t n)
 {
-    int line = ed_tetgen_line_of(src, idx);
+    size_t l = strlen(src);
+    int line = l > 4 && strcmp(src + l - 4, ".ele") == 0 ? ed_tetgen_line_of(src, idx) : 0;
     if (line > 0)
         snprintf(buf, n, ":%d", line);
     else
@@ -144,6 +167,7 @@ int ed_mesh_prepare(ed_mesh *m, const char *src, int *nflipped, ed_err *err)
                                t, v, m->nv);
         }
 
+    char where[32];
     double *vol = ed_calloc(nt, sizeof *vol, err);
     double *Bm = ed_calloc(9 * nt, sizeof *Bm, err);
     double *vmass = ed_calloc(nv, sizeof *vmass, err);
@@ -155,15 +179,14 @@ int ed_mesh_prepare(ed_mesh *m, const char *src, int *nflipped, ed_err *err)
     if (!vol || !Bm || !vmass || !faces || !bnd || !vsurf)
         goto done;
 
-    double sum = 0;
-    for (size_t t = 0; t < nt; t++) {
-        vol[t] = ed_tet_signed_volume(m->X, m->tet + 4 * t);
-        sum += fabs(vol[t]);
-    }
-    double mean = sum / (double)nt;
     for (size_t t = 0; t < nt; t++)
-        if (!(fabs(vol[t]) > 1e-14 * mean)) {
-            ed_errf(err, "%s: tet %zu is degenerate (volume %.17g)", src, t, vol[t]);
+        vol[t] = ed_tet_signed_volume(m->X, m->tet + 4 * t);
+    double med = ed_mesh_median_volume(m);
+    for (size_t t = 0; t < nt; t++)
+        if (!(fabs(vol[t]) > 1e-14 * med)) {
+            ed_errf(err, "%s%s: tet %zu is degenerate (volume %.3g, median %.3g)", src,
+                    line_suffix(src, (long)t + m->index_base, where, sizeof where),
+                    t + (size_t)m->index_base, vol[t], med);
             goto done;
         }
 
@@ -179,7 +202,6 @@ int ed_mesh_prepare(ed_mesh *m, const char *src, int *nflipped, ed_err *err)
         }
     qsort(faces, 4 * nt, sizeof *faces, cmp_face);
     size_t npairs = 0, nbnd = 0;
-    char where[32];
     for (size_t i = 0; i < 4 * nt;) {
         size_t j = i + 1;
         while (j < 4 * nt && memcmp(faces[j].v, faces[i].v, sizeof faces[i].v) == 0)

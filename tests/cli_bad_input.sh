@@ -186,6 +186,7 @@ edit('node_garbage_suffix', 'mesh.node', lambda L: field(L, 10, 1, L[10].split()
 edit('node_nan', 'mesh.node', lambda L: field(L, 10, 1, 'nan'))
 edit('node_inf', 'mesh.node', lambda L: field(L, 12, 3, '-inf'))
 edit('node_header', 'mesh.node', lambda L: field(L, 0, 1, '2'))
+edit('node_far', 'mesh.node', lambda L: field(L, NV, 1, '1e200'))
 def unused(L):
     field(L, 0, 0, str(NV + 1))
     L.append('%d 5 5 5' % (NV + 1))
@@ -275,6 +276,8 @@ check_dataset "number with trailing garbage in mesh.node" "$B/node_garbage_suffi
 check_dataset "NaN coordinate in mesh.node" "$B/node_nan" 'mesh\.node:11:'
 check_dataset "infinite coordinate in mesh.node" "$B/node_inf" 'mesh\.node:13:'
 check_dataset "2D header in mesh.node" "$B/node_header" 'mesh\.node:1:'
+# one vertex far away: named, and no healthy tet is called degenerate
+check_dataset "a misplaced vertex in mesh.node" "$B/node_far" "mesh\\.node:$((NV + 1)): vertex $NV makes tet"
 # A vertex that no tet uses: its rows of the Hessian are empty, so no
 # solve can work; the loader should say so (the vertex is on line NV + 2).
 check_dataset "mesh.node vertex used by no tet" "$B/node_unused" "mesh\\.node:$((NV + 2)):"

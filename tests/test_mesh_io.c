@@ -470,7 +470,8 @@ static void test_malformed(void)
         CHECK(ed_read_tetgen(n, e, &m, &err) == 0, "flat read: %s", err.msg);
         CHECK(ed_mesh_prepare(&m, n, NULL, &err) == -1, "degenerate accepted");
         check_err(&err, n, 0, "degenerate");
-        CHECK(strstr(err.msg, "tet 0 is degenerate") != NULL, "degenerate msg: %s", err.msg);
+        /* tets are numbered as in the file (1-based here) */
+        CHECK(strstr(err.msg, "tet 1 is degenerate") != NULL, "degenerate msg: %s", err.msg);
         CHECK(!m.vol && !m.Bm && !m.pairs && !m.surf, "derived arrays left on error");
         ed_mesh_free(&m);
     }
@@ -483,7 +484,7 @@ static void test_malformed(void)
         ed_err err = {{0}};
         CHECK(ed_read_tetgen(n, e, &m, &err) == 0, "tiny read: %s", err.msg);
         CHECK(ed_mesh_prepare(&m, n, NULL, &err) == -1, "tiny tet accepted");
-        CHECK(strstr(err.msg, "tet 1 is degenerate") != NULL, "tiny msg: %s", err.msg);
+        CHECK(strstr(err.msg, "tet 2 is degenerate") != NULL, "tiny msg: %s", err.msg);
         ed_mesh_free(&m);
     }
 
