@@ -346,6 +346,8 @@ int ed_gen_markers(const ed_mesh *m, int want, ed_rng *rng, int **mv, int *n, ed
     *mv = NULL;
     *n = 0;
     int ns = m->nsurf;
+    if (want > ns)
+        return ed_errf(err, "--markers %d: the mesh has only %d surface vertices", want, ns);
     int *v = ed_calloc((size_t)ns, sizeof *v, err);
     if (!v)
         return -1;

@@ -336,6 +336,7 @@ done
 expect_fail "simulate: option without its value" "2" '--k' '' -- "$ED" simulate "$D" --k
 expect_fail "simulate: non-numeric --tol" "2" '--tol' '' -- "$ED" simulate "$D" --tol abc
 expect_fail "generate: non-numeric --res" "2" '--res' '' -- "$ED" generate cube --res 3x -o "$W/opt_out" --cache "$CACHE"
+expect_fail "generate: more --markers than surface vertices" "1 2" 'only [0-9]+ surface vertices' '' -- "$ED" generate cube --res 3 --markers 100000 -o "$W/opt_out" --cache "$CACHE"
 expect_fail "generate: out-of-range --samples" "2" '--samples' '' -- "$ED" generate cube --samples 0 -o "$W/opt_out" --cache "$CACHE"
 expect_fail "info: stray argument" "2" 'extra_arg' '' -- "$ED" info "$D" extra_arg
 expect_fail "unknown command" "2" 'frobnicate' '' -- "$ED" frobnicate
