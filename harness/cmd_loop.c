@@ -291,17 +291,14 @@ int cmd_loop(int argc, char **argv)
     snprintf(c.hs, sizeof c.hs, "%.6g", heldout);
     snprintf(c.ss, sizeof c.ss, "%lu", seed);
     ed_err err = {{0}};
-    if (ed_path_in_use(out) && !force) {
-        ed_refuse_existing(out, &err);
-        ed_die("loop: %s", err.msg);
-    }
     /* a replaced folder is kept aside until stage 0 has been fitted */
     char aside[4200] = "";
-    if (force && ed_path_in_use(out) && ed_move_aside(out, aside, sizeof aside, &err))
+    if (ed_path_in_use(out) &&
+        (force ? ed_move_aside(out, aside, sizeof aside, &err) : ed_refuse_existing(out, &err)))
         ed_die("loop: %s", err.msg);
     if (ed_mkdir_p(out, &err)) {
         if (aside[0])
-            rename(aside, out);
+            ed_put_back(aside, out);
         ed_die("loop: %s", err.msg);
     }
 
@@ -316,12 +313,8 @@ int cmd_loop(int argc, char **argv)
     snprintf(dir, sizeof dir, "%s/stage0", out);
     ed_log(1, "loop: stage 0: fit of the declared model");
     if (fit_and_diagnose(&c, dir, model, 0, &r, &m, &err)) {
-        if (aside[0]) {
-            ed_rm_rf(out);
-            if (rename(aside, out) != 0)
-                fprintf(stderr, "edbench: loop: %s: cannot put the old folder back (it is in %s)\n",
-                        out, aside);
-        }
+        if (aside[0])
+            ed_put_back(aside, out);
         goto fail;
     }
     if (aside[0])

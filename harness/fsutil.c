@@ -93,6 +93,14 @@ int ed_move_aside(const char *path, char *aside, size_t n, ed_err *err)
     return 0;
 }
 
+void ed_put_back(const char *aside, const char *path)
+{
+    ed_rm_rf(path);
+    if (rename(aside, path) != 0)
+        fprintf(stderr, "edbench: %s: cannot put the old folder back (it is in %s): %s\n", path,
+                aside, strerror(errno));
+}
+
 int ed_commit_dir(const char *tmp, const char *final, int replace, ed_err *err)
 {
     char aside[4200];
@@ -107,7 +115,7 @@ int ed_commit_dir(const char *tmp, const char *final, int replace, ed_err *err)
     if (rename(tmp, final) != 0) {
         int e = errno;
         if (aside[0])
-            rename(aside, final);
+            ed_put_back(aside, final);
         return ed_errf(err, "%s: cannot rename into place: %s", final, strerror(e));
     }
     if (aside[0])

@@ -17,6 +17,9 @@ int ed_refuse_existing(const char *path, ed_err *err);
 /* Renames path to a free name PATH.old.PID[.N], written to aside (n bytes);
  * -1 with err (and aside empty) if it cannot. */
 int ed_move_aside(const char *path, char *aside, size_t n, ed_err *err);
+/* Undoes ed_move_aside: removes what path holds now and renames aside back
+ * (a failure is reported on stderr, naming where the old folder is). */
+void ed_put_back(const char *aside, const char *path);
 /* Renames a finished temporary folder to its final name; with replace, an
  * existing final folder is moved aside first and removed after. */
 int ed_commit_dir(const char *tmp, const char *final, int replace, ed_err *err);

@@ -45,19 +45,16 @@ int ed_run_open(ed_run_files *rf, const char *dir_arg, int replace, ed_err *err)
             return -1;
         existed = 0;
     }
-    if (ed_mkdir_p(dir, err)) {
-        if (rf->aside[0] && rename(rf->aside, dir) != 0)
-            fprintf(stderr, "edbench: %s: cannot put the old run back (it is in %s)\n", dir,
-                    rf->aside);
-        rf->aside[0] = 0;
-        return -1;
-    }
-    /* from here on, ed_run_close may empty dir: this run made it, or it
+    /* from here on, ed_run_close may empty dir: this run makes it, or it
      * was an empty folder */
     snprintf(rf->dir, sizeof rf->dir, "%s", dir);
     rf->created = !existed;
     char path[sizeof rf->dir + 32];
     snprintf(path, sizeof path, "%s/iterations.csv", dir);
+    if (ed_mkdir_p(dir, err)) {
+        ed_run_close(rf, 1);
+        return -1;
+    }
     rf->csv = fopen(path, "w");
     if (!rf->csv) {
         ed_errf(err, "%s: cannot write: %s", path, strerror(errno));
@@ -123,12 +120,13 @@ void ed_run_close(ed_run_files *rf, int failed)
         fclose(rf->csv);
     rf->csv = NULL;
     if (failed && rf->rows == 0 && rf->dir[0]) {
-        ed_rm_rf(rf->dir);
-        if (!rf->created)
-            mkdir(rf->dir, 0755); /* the empty folder given stays, empty */
-        if (rf->aside[0] && rename(rf->aside, rf->dir) != 0)
-            fprintf(stderr, "edbench: %s: cannot put the old run back (it is in %s): %s\n", rf->dir,
-                    rf->aside, strerror(errno));
+        if (rf->aside[0]) {
+            ed_put_back(rf->aside, rf->dir);
+        } else {
+            ed_rm_rf(rf->dir);
+            if (!rf->created)
+                mkdir(rf->dir, 0755); /* the empty folder given stays, empty */
+        }
     } else if (rf->aside[0]) {
         ed_rm_rf(rf->aside);
     }

@@ -51,9 +51,10 @@ static int parse_doubles(line_reader *lr, char *s, double *v, int n, ed_err *err
     }
     while (isspace((unsigned char)*s))
         s++;
-    if (*s) /* the stray token alone, so that the message stays one line */
+    size_t tok = strcspn(s, " \t\r\n");
+    if (tok) /* the stray token alone, so that the message stays one line */
         return ed_errf(err, "%s:%d: unexpected text '%.*s'", lr->path, lr->line,
-                       (int)(strcspn(s, " \t\r\n") < 20 ? strcspn(s, " \t\r\n") : 20), s);
+                       (int)(tok < 20 ? tok : 20), s);
     return 0;
 }
 
@@ -395,55 +396,60 @@ static int misplaced_vertex(const ed_mesh *m, int t, double ratio, const char *n
 static int check_orientation(const ed_mesh *m, const char *node_path, const char *ele_path,
                              ed_err *err)
 {
+    double *vol = ed_calloc((size_t)m->nt, sizeof *vol, err);
+    if (!vol)
+        return -1;
+    for (int t = 0; t < m->nt; t++)
+        vol[t] = ed_tet_signed_volume(m->X, m->tet + 4 * t);
+    int rc = 0;
     /* degenerate tets and vertices that no tet uses (a singular system);
      * against the median volume, which a misplaced vertex does not move */
-    double vmed = ed_mesh_median_volume(m);
-    for (int t = 0; t < m->nt; t++) {
-        double v = ed_tet_signed_volume(m->X, m->tet + 4 * t);
-        if (!(fabs(v) > 1e-14 * vmed)) {
+    double vmed = ed_median_abs(vol, (size_t)m->nt);
+    for (int t = 0; t < m->nt && !rc; t++) {
+        if (!(fabs(vol[t]) > 1e-14 * vmed)) {
             long idx = t + m->index_base;
-            return ed_errf(err, "%s:%d: tet %ld is degenerate (volume %.3g, median %.3g)", ele_path,
-                           ed_tetgen_line_of(ele_path, idx), idx, v, vmed);
+            rc = ed_errf(err, "%s:%d: tet %ld is degenerate (volume %.3g, median %.3g)", ele_path,
+                         ed_tetgen_line_of(ele_path, idx), idx, vol[t], vmed);
+        } else if (fabs(vol[t]) > 1e12 * vmed) { /* no mesher grades sizes by 1e4 per length */
+            rc = misplaced_vertex(m, t, vol[t] / vmed, node_path, err);
         }
-        if (fabs(v) > 1e12 * vmed) /* no mesher grades sizes by 1e4 per length */
-            return misplaced_vertex(m, t, v / vmed, node_path, err);
     }
-    char *used = calloc((size_t)m->nv, 1);
+    char *used = rc ? NULL : calloc((size_t)m->nv, 1);
     if (used) {
         for (int i = 0; i < 4 * m->nt; i++)
             if (m->tet[i] >= 0 && m->tet[i] < m->nv)
                 used[m->tet[i]] = 1;
-        for (int v = 0; v < m->nv; v++)
-            if (!used[v]) {
-                free(used);
-                return ed_errf(err,
-                               "%s:%d: vertex %d is not used by any tet (the system would be "
-                               "singular)",
-                               node_path, ed_tetgen_line_of(node_path, v + m->index_base),
-                               v + m->index_base);
-            }
+        for (int v = 0; v < m->nv && !rc; v++)
+            if (!used[v])
+                rc = ed_errf(err,
+                             "%s:%d: vertex %d is not used by any tet (the system would be "
+                             "singular)",
+                             node_path, ed_tetgen_line_of(node_path, v + m->index_base),
+                             v + m->index_base);
         free(used);
     }
     int neg = 0, first = -1;
-    for (int t = 0; t < m->nt; t++)
-        if (ed_tet_signed_volume(m->X, m->tet + 4 * t) < 0) {
+    for (int t = 0; t < m->nt && !rc; t++)
+        if (vol[t] < 0) {
             if (first < 0)
                 first = t;
             neg++;
         }
-    if (neg == 0 || neg == m->nt)
-        return 0;
-    int bad = first;
-    if (neg > m->nt / 2) /* the minority orientation is the inverted one */
-        for (int t = 0; t < m->nt; t++)
-            if (ed_tet_signed_volume(m->X, m->tet + 4 * t) > 0) {
-                bad = t;
-                break;
-            }
-    long idx = bad + m->index_base;
-    return ed_errf(err, "%s:%d: tet %ld is inverted (%d of %d tets have the other orientation)",
-                   ele_path, ed_tetgen_line_of(ele_path, idx), idx,
-                   neg > m->nt / 2 ? m->nt - neg : neg, m->nt);
+    if (!rc && neg > 0 && neg < m->nt) {
+        int bad = first;
+        if (neg > m->nt / 2) /* the minority orientation is the inverted one */
+            for (int t = 0; t < m->nt; t++)
+                if (vol[t] > 0) {
+                    bad = t;
+                    break;
+                }
+        long idx = bad + m->index_base;
+        rc = ed_errf(err, "%s:%d: tet %ld is inverted (%d of %d tets have the other orientation)",
+                     ele_path, ed_tetgen_line_of(ele_path, idx), idx,
+                     neg > m->nt / 2 ? m->nt - neg : neg, m->nt);
+    }
+    free(vol);
+    return rc;
 }
 
 static int load_problem_json(const char *path, ed_dataset *ds, json_t **out, ed_err *err)
@@ -509,7 +515,7 @@ static int load_problem_json(const char *path, ed_dataset *ds, json_t **out, ed_
                 json_nonneg(reg, "tau3", &ds->reg.tau3, path, err)))
         return -1;
     ds->noise = -1; /* absent */
-    if (json_object_get(root, "noise") && json_nonneg(root, "noise", &ds->noise, path, err))
+    if (json_nonneg(root, "noise", &ds->noise, path, err))
         return -1;
     json_t *u = json_object_get(root, "units");
     const char *ul = u ? json_string_value(json_object_get(u, "length")) : NULL;

@@ -113,18 +113,16 @@ static int cmp_double(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
-double ed_mesh_median_volume(const ed_mesh *m)
+double ed_median_abs(const double *v, size_t n)
 {
-    if (m->nt < 1)
+    double *a = n ? malloc(sizeof(double) * n) : NULL;
+    if (!a)
         return 0;
-    double *v = malloc(sizeof(double) * (size_t)m->nt);
-    if (!v)
-        return 0;
-    for (int t = 0; t < m->nt; t++)
-        v[t] = fabs(ed_tet_signed_volume(m->X, m->tet + 4 * t));
-    qsort(v, (size_t)m->nt, sizeof *v, cmp_double);
-    double med = v[m->nt / 2];
-    free(v);
+    for (size_t i = 0; i < n; i++)
+        a[i] = fabs(v[i]);
+    qsort(a, n, sizeof *a, cmp_double);
+    double med = a[n / 2];
+    free(a);
     return med;
 }
 
@@ -181,7 +179,7 @@ int ed_mesh_prepare(ed_mesh *m, const char *src, int *nflipped, ed_err *err)
 
     for (size_t t = 0; t < nt; t++)
         vol[t] = ed_tet_signed_volume(m->X, m->tet + 4 * t);
-    double med = ed_mesh_median_volume(m);
+    double med = ed_median_abs(vol, nt);
     for (size_t t = 0; t < nt; t++)
         if (!(fabs(vol[t]) > 1e-14 * med)) {
             ed_errf(err, "%s%s: tet %zu is degenerate (volume %.3g, median %.3g)", src,

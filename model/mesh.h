@@ -37,9 +37,9 @@ void ed_mesh_quality(const ed_mesh *m, double *min_dihedral_deg, double *max_rad
 
 /* Signed volume of tet t for positions x (3*nv). */
 double ed_tet_signed_volume(const double *x, const int *tv);
-/* The median |volume| of m's tets (0 if it has none or memory runs out): the
- * scale for "degenerate", which one misplaced vertex cannot move as it
- * moves the mean. */
-double ed_mesh_median_volume(const ed_mesh *m);
+/* The median of |v[0..n)| (0 if n is 0 or memory runs out): given the tet
+ * volumes, the scale for "degenerate", which one misplaced vertex cannot
+ * move as it moves the mean. */
+double ed_median_abs(const double *v, size_t n);
 
 #endif
