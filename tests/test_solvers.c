@@ -96,6 +96,13 @@ int main(void)
         ed_system_hvp(&sys, 0, k, x, v, gm);
         CHECK(diffnrm(n, gm, hv) <= 1e-12 * nrm(n, hv), "matrix-free hvp vs assembled: %.3g",
               diffnrm(n, gm, hv));
+        /* the adjoint's product from cached stress Jacobians */
+        double *A = malloc(sizeof(double) * 81 * (size_t)nt);
+        ed_system_stress_jacobians(&sys, k, x, A);
+        ed_system_hvp_cached(&sys, 0, A, v, gm);
+        CHECK(diffnrm(n, gm, hv) <= 1e-12 * nrm(n, hv), "cached hvp vs assembled: %.3g",
+              diffnrm(n, gm, hv));
+        free(A);
         free(x);
         free(v);
         free(gp);
