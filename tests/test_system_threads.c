@@ -2,7 +2,9 @@
  * Hessian-vector product and Hessian values of a deformed cube are bitwise
  * the same with 1, 2 and 3 OpenMP threads, also when several samples are
  * assembled concurrently, and bitwise equal to a serial loop over the tets
- * written here from the per-tet kernels. */
+ * written here from the per-tet kernels. The product from cached stress
+ * Jacobians (the Chebyshev adjoint's) is bitwise the same on 1, 2 and 3
+ * threads and equals the matrix-free one to rounding. */
 #include <omp.h>
 #include <stdlib.h>
 #include <string.h>
@@ -178,6 +180,35 @@ int main(void)
                   "sample %d: %d threads differ from 1 thread (worst rel %.3g)", j, T,
                   worst_rel(&par, &one, n, nnz));
         }
+    }
+
+    /* the adjoint's product from cached stress Jacobians: bitwise the same on
+     * 1, 2 and 3 threads, and the matrix-free product's to rounding */
+    {
+        double *A = malloc(sizeof(double) * 81 * (size_t)ds.mesh.nt);
+        double *hc1 = malloc(sizeof(double) * (size_t)n), *hc = malloc(sizeof(double) * (size_t)n);
+        for (int j = 0; j < J; j++) {
+            const double *xj = x + (size_t)j * n;
+            omp_set_num_threads(1);
+            ed_system_stress_jacobians(&sys, k, xj, A);
+            ed_system_hvp_cached(&sys, j, A, v, hc1);
+            double d = 0, m = 0;
+            for (int i = 0; i < n; i++) {
+                d = fmax(d, fabs(hc1[i] - ref[j].hv[i]));
+                m = fmax(m, fabs(ref[j].hv[i]));
+            }
+            CHECK(d <= 1e-12 * m, "sample %d: cached hvp vs matrix-free: %.3g of %.3g", j, d, m);
+            for (int T = 2; T <= 3; T++) {
+                omp_set_num_threads(T);
+                ed_system_stress_jacobians(&sys, k, xj, A);
+                ed_system_hvp_cached(&sys, j, A, v, hc);
+                CHECK(memcmp(hc, hc1, sizeof(double) * (size_t)n) == 0,
+                      "sample %d: cached hvp on %d threads differs from 1 thread", j, T);
+            }
+        }
+        free(A);
+        free(hc1);
+        free(hc);
     }
 
     /* the samples concurrently (one per thread, as the fits run them), repeated */
