@@ -357,8 +357,24 @@ void ed_system_hessian(const ed_system *sys, int j, const double *k, const doubl
             vals[p->diag[3 * s->spring_v[q] + i]] += s->stiffness[q];
 }
 
-void ed_system_hvp(const ed_system *sys, int j, const double *k, const double *x, const double *v,
-                   double *out)
+/* One tet's H_t v from its cached vol dP/dF: dF = dDs Bm, dP = A dF, and
+ * the stress scatter with unit volume (A carries it). */
+static void tet_hvp_cached(const double *At, const double *Bm, const double *vs, double *o)
+{
+    double dF[9], dP[9];
+    ed_k_ddeformation(vs, Bm, dF);
+    for (int r = 0; r < 9; r++) {
+        const double *a = At + 9 * r;
+        dP[r] = a[0] * dF[0] + a[1] * dF[1] + a[2] * dF[2] + a[3] * dF[3] + a[4] * dF[4] +
+                a[5] * dF[5] + a[6] * dF[6] + a[7] * dF[7] + a[8] * dF[8];
+    }
+    ed_k_scatter_stress(dP, Bm, 1.0, o);
+}
+
+/* out = H v of sample j: from the cached stress Jacobians A if given, else
+ * from k and x. */
+static void system_hvp(const ed_system *sys, int j, const double *k, const double *x,
+                       const double *A, const double *v, double *out)
 {
     const ed_mesh *m = sys->mesh;
     const ed_material *mat = &sys->ds->mat;
@@ -370,10 +386,15 @@ void ed_system_hvp(const ed_system *sys, int j, const double *k, const double *x
 #pragma omp parallel for schedule(static) if (contrib)
     for (int t = 0; t < m->nt; t++) {
         double xs[12], vs[12], o[12], c[3];
-        gather(m, t, x, xs);
+        double *ot = contrib ? contrib + 12 * (size_t)t : o;
         gather(m, t, v, vs);
-        ed_coef(mat, k[t], c);
-        ed_k_hvp(c, m->Bm + 9 * t, m->vol[t], xs, vs, contrib ? contrib + 12 * (size_t)t : o);
+        if (A) {
+            tet_hvp_cached(A + 81 * (size_t)t, m->Bm + 9 * t, vs, ot);
+        } else {
+            gather(m, t, x, xs);
+            ed_coef(mat, k[t], c);
+            ed_k_hvp(c, m->Bm + 9 * t, m->vol[t], xs, vs, ot);
+        }
         if (!contrib)
             scatter_add(m, t, o, out);
     }
@@ -384,6 +405,12 @@ void ed_system_hvp(const ed_system *sys, int j, const double *k, const double *x
     for (int q = 0; q < s->nspring; q++)
         for (int i = 0; i < 3; i++)
             out[3 * s->spring_v[q] + i] += s->stiffness[q] * v[3 * s->spring_v[q] + i];
+}
+
+void ed_system_hvp(const ed_system *sys, int j, const double *k, const double *x, const double *v,
+                   double *out)
+{
+    system_hvp(sys, j, k, x, NULL, v, out);
 }
 
 void ed_system_stress_jacobians(const ed_system *sys, const double *k, const double *x, double *A)
@@ -402,45 +429,10 @@ void ed_system_stress_jacobians(const ed_system *sys, const double *k, const dou
     }
 }
 
-/* One tet's H_t v from its cached vol dP/dF: dF = dDs Bm, dP = A dF, and
- * the stress scatter with unit volume (A carries it). */
-static void tet_hvp_cached(const double *At, const double *Bm, const double *vs, double *o)
-{
-    double dF[9], dP[9];
-    ed_k_ddeformation(vs, Bm, dF);
-    for (int r = 0; r < 9; r++) {
-        const double *a = At + 9 * r;
-        dP[r] = a[0] * dF[0] + a[1] * dF[1] + a[2] * dF[2] + a[3] * dF[3] + a[4] * dF[4] +
-                a[5] * dF[5] + a[6] * dF[6] + a[7] * dF[7] + a[8] * dF[8];
-    }
-    ed_k_scatter_stress(dP, Bm, 1.0, o);
-}
-
 void ed_system_hvp_cached(const ed_system *sys, int j, const double *A, const double *v,
                           double *out)
 {
-    const ed_mesh *m = sys->mesh;
-    const ed_sample *s = &sys->ds->samples[j];
-    scratch_buf *sb = scratch_take(sys, 12 * (size_t)m->nt);
-    double *contrib = sb ? sb->buf : NULL;
-    if (!contrib)
-        memset(out, 0, sizeof(double) * (size_t)sys->n);
-#pragma omp parallel for schedule(static) if (contrib)
-    for (int t = 0; t < m->nt; t++) {
-        double vs[12], o[12];
-        gather(m, t, v, vs);
-        tet_hvp_cached(A + 81 * (size_t)t, m->Bm + 9 * t, vs,
-                       contrib ? contrib + 12 * (size_t)t : o);
-        if (!contrib)
-            scatter_add(m, t, o, out);
-    }
-    if (contrib) {
-        gather_sum(sys, contrib, out);
-        scratch_give(sys, sb);
-    }
-    for (int q = 0; q < s->nspring; q++)
-        for (int i = 0; i < 3; i++)
-            out[3 * s->spring_v[q] + i] += s->stiffness[q] * v[3 * s->spring_v[q] + i];
+    system_hvp(sys, j, NULL, NULL, A, v, out);
 }
 
 void ed_system_diag_blocks(const ed_system *sys, int j, const double *k, const double *x, double *D)
