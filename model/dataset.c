@@ -405,16 +405,19 @@ static int check_orientation(const ed_mesh *m, const char *node_path, const char
     /* degenerate tets and vertices that no tet uses (a singular system);
      * against the median volume, which a misplaced vertex does not move */
     double vmed = ed_median_abs(vol, (size_t)m->nt);
-    for (int t = 0; t < m->nt && !rc; t++) {
+    for (int t = 0; t < m->nt; t++) {
         if (!(fabs(vol[t]) > 1e-14 * vmed)) {
             long idx = t + m->index_base;
             rc = ed_errf(err, "%s:%d: tet %ld is degenerate (volume %.3g, median %.3g)", ele_path,
                          ed_tetgen_line_of(ele_path, idx), idx, vol[t], vmed);
-        } else if (fabs(vol[t]) > 1e12 * vmed) { /* no mesher grades sizes by 1e4 per length */
+            goto done;
+        }
+        if (fabs(vol[t]) > 1e12 * vmed) { /* no mesher grades sizes by 1e4 per length */
             rc = misplaced_vertex(m, t, vol[t] / vmed, node_path, err);
+            goto done;
         }
     }
-    char *used = rc ? NULL : calloc((size_t)m->nv, 1);
+    char *used = calloc((size_t)m->nv, 1);
     if (used) {
         for (int i = 0; i < 4 * m->nt; i++)
             if (m->tet[i] >= 0 && m->tet[i] < m->nv)
@@ -427,15 +430,17 @@ static int check_orientation(const ed_mesh *m, const char *node_path, const char
                              node_path, ed_tetgen_line_of(node_path, v + m->index_base),
                              v + m->index_base);
         free(used);
+        if (rc)
+            goto done;
     }
     int neg = 0, first = -1;
-    for (int t = 0; t < m->nt && !rc; t++)
+    for (int t = 0; t < m->nt; t++)
         if (vol[t] < 0) {
             if (first < 0)
                 first = t;
             neg++;
         }
-    if (!rc && neg > 0 && neg < m->nt) {
+    if (neg > 0 && neg < m->nt) {
         int bad = first;
         if (neg > m->nt / 2) /* the minority orientation is the inverted one */
             for (int t = 0; t < m->nt; t++)
@@ -448,6 +453,7 @@ static int check_orientation(const ed_mesh *m, const char *node_path, const char
                      ele_path, ed_tetgen_line_of(ele_path, idx), idx,
                      neg > m->nt / 2 ? m->nt - neg : neg, m->nt);
     }
+done:
     free(vol);
     return rc;
 }

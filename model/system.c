@@ -371,10 +371,8 @@ static void tet_hvp_cached(const double *At, const double *Bm, const double *vs,
     ed_k_scatter_stress(dP, Bm, 1.0, o);
 }
 
-/* out = H v of sample j: from the cached stress Jacobians A if given, else
- * from k and x. */
-static void system_hvp(const ed_system *sys, int j, const double *k, const double *x,
-                       const double *A, const double *v, double *out)
+void ed_system_hvp_cached(const ed_system *sys, int j, const double *A, const double *k,
+                          const double *x, const double *v, double *out)
 {
     const ed_mesh *m = sys->mesh;
     const ed_material *mat = &sys->ds->mat;
@@ -410,7 +408,7 @@ static void system_hvp(const ed_system *sys, int j, const double *k, const doubl
 void ed_system_hvp(const ed_system *sys, int j, const double *k, const double *x, const double *v,
                    double *out)
 {
-    system_hvp(sys, j, k, x, NULL, v, out);
+    ed_system_hvp_cached(sys, j, NULL, k, x, v, out);
 }
 
 void ed_system_stress_jacobians(const ed_system *sys, const double *k, const double *x, double *A)
@@ -427,12 +425,6 @@ void ed_system_stress_jacobians(const ed_system *sys, const double *k, const dou
         for (int e = 0; e < 81; e++)
             At[e] *= m->vol[t];
     }
-}
-
-void ed_system_hvp_cached(const ed_system *sys, int j, const double *A, const double *v,
-                          double *out)
-{
-    system_hvp(sys, j, NULL, NULL, A, v, out);
 }
 
 void ed_system_diag_blocks(const ed_system *sys, int j, const double *k, const double *x, double *D)

@@ -71,10 +71,12 @@ void ed_system_hvp(const ed_system *sys, int j, const double *k, const double *x
 /* For many products H v at one x (the Chebyshev adjoint's): A (81 per tet,
  * overwritten) holds each tet's vol_t dP/dF at x, and ed_system_hvp_cached
  * applies it. That product equals ed_system_hvp's to rounding and skips the
- * deformation gradient, its inverse and log det at every product. */
+ * deformation gradient, its inverse and log det at every product. With A
+ * NULL, ed_system_hvp_cached is ed_system_hvp at k and x (which it ignores
+ * otherwise). */
 void ed_system_stress_jacobians(const ed_system *sys, const double *k, const double *x, double *A);
-void ed_system_hvp_cached(const ed_system *sys, int j, const double *A, const double *v,
-                          double *out);
+void ed_system_hvp_cached(const ed_system *sys, int j, const double *A, const double *k,
+                          const double *x, const double *v, double *out);
 
 /* g = -sum_j (d grad E_j / dk)^T lam_j over the samples j < J with
  * use[j] (use NULL: all): dC/dk of the adjoint method. The samples are

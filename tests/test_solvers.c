@@ -99,7 +99,7 @@ int main(void)
         /* the adjoint's product from cached stress Jacobians */
         double *A = malloc(sizeof(double) * 81 * (size_t)nt);
         ed_system_stress_jacobians(&sys, k, x, A);
-        ed_system_hvp_cached(&sys, 0, A, v, gm);
+        ed_system_hvp_cached(&sys, 0, A, NULL, NULL, v, gm);
         CHECK(diffnrm(n, gm, hv) <= 1e-12 * nrm(n, hv), "cached hvp vs assembled: %.3g",
               diffnrm(n, gm, hv));
         free(A);

@@ -191,7 +191,7 @@ int main(void)
             const double *xj = x + (size_t)j * n;
             omp_set_num_threads(1);
             ed_system_stress_jacobians(&sys, k, xj, A);
-            ed_system_hvp_cached(&sys, j, A, v, hc1);
+            ed_system_hvp_cached(&sys, j, A, NULL, NULL, v, hc1);
             double d = 0, m = 0;
             for (int i = 0; i < n; i++) {
                 d = fmax(d, fabs(hc1[i] - ref[j].hv[i]));
@@ -201,7 +201,7 @@ int main(void)
             for (int T = 2; T <= 3; T++) {
                 omp_set_num_threads(T);
                 ed_system_stress_jacobians(&sys, k, xj, A);
-                ed_system_hvp_cached(&sys, j, A, v, hc);
+                ed_system_hvp_cached(&sys, j, A, NULL, NULL, v, hc);
                 CHECK(memcmp(hc, hc1, sizeof(double) * (size_t)n) == 0,
                       "sample %d: cached hvp on %d threads differs from 1 thread", j, T);
             }

@@ -6,17 +6,6 @@
 
 #include "log.h"
 
-/* H v at the fixed x of this solve: from the per-tet stress Jacobians when
- * they could be cached (A non-NULL), matrix-free otherwise. */
-static void adjoint_hvp(const ed_system *sys, int j, const double *A, const double *k,
-                        const double *x, const double *v, double *hv)
-{
-    if (A)
-        ed_system_hvp_cached(sys, j, A, v, hv);
-    else
-        ed_system_hvp(sys, j, k, x, v, hv);
-}
-
 int adjoint_chebyshev(const ed_system *sys, int j, const double *k, const double *x,
                       const double *r, double *lam, int iters, double tol, const ed_cheb_params *p,
                       ed_cheb_work *w, double *hv, ed_adjoint_stats *st, ed_err *err)
@@ -35,13 +24,14 @@ int adjoint_chebyshev(const ed_system *sys, int j, const double *k, const double
     ed_jacobi_blocks(sys, j, k, x, w->Dinv);
     /* x is fixed for the whole solve: each tet's vol dP/dF is computed once
      * (81 doubles per tet, freed on return) instead of at every product,
-     * which made the adjoint cost 1.5x the forward per iteration */
+     * which made the adjoint cost 1.5x the forward per iteration; without
+     * the memory (A NULL) the products recompute it */
     double *A = iters > 1 ? malloc(sizeof(double) * 81 * (size_t)sys->mesh->nt) : NULL;
     if (A)
         ed_system_stress_jacobians(sys, k, x, A);
     double *res = w->g, *prev = w->xprev, *nw = w->xnew;
     /* residual and quadratic at the warm start */
-    adjoint_hvp(sys, j, A, k, x, lam, hv);
+    ed_system_hvp_cached(sys, j, A, k, x, lam, hv);
     double Q = 0, rr = 0;
     for (int i = 0; i < n; i++) {
         res[i] = r[i] - hv[i];
@@ -62,7 +52,7 @@ int adjoint_chebyshev(const ed_system *sys, int j, const double *k, const double
             double lh = lam[i] + alpha * nw[i];
             nw[i] = omega * (lh - prev[i]) + prev[i];
         }
-        adjoint_hvp(sys, j, A, k, x, nw, hv);
+        ed_system_hvp_cached(sys, j, A, k, x, nw, hv);
         double Qn = 0;
         rr = 0;
         for (int i = 0; i < n; i++) {
