@@ -75,7 +75,10 @@ static int run_variant(const ed_system *sys, const layout *L, int use_float,
         if (ed_gpu_forward_trial(g, k, A, cp, 1, 0, 0.9, mis, eta, ok, err))
             goto out;
         ed_gpu_accept(g);
-        if (ed_gpu_gradient(g, k, B, cp, eta, res->grad, ok, err))
+        /* as a fit with --eta opt: the adjoint's own eta (fit_state.c) */
+        for (int j = 0; j < J; j++)
+            eta[j] = 1;
+        if (ed_gpu_gradient(g, k, B, cp, eta, 1.0, res->grad, ok, err))
             goto out;
     }
     ed_gpu_get_stats(g, st, 0);

@@ -234,7 +234,7 @@ static int cheb_exact_cpu(ed_fit_state *fs, const double *k, double **x, double 
                 continue;
             }
             /* hv[j] holds S^T(Sx - y); adjoint_chebyshev needs its own hv */
-            rc = adjoint_chebyshev(sys, j, k, x[j], fs->hv[j], lam[j], o->cheb_max, o->cheb_tol,
+            rc = adjoint_chebyshev(sys, j, k, x[j], fs->hv[j], lam[j], 0, o->cheb_max, o->cheb_tol,
                                    &fs->cp, &fs->cw[j], r, &ast, &errs[j]);
             free(r);
         }
@@ -285,7 +285,7 @@ static int cheb_exact_gpu(ed_fit_state *fs, const double *k, double *const *x, d
         }
     ed_gpu_accept(fs->gpu_ex);
     if (lam_out) {
-        if (ed_gpu_gradient(fs->gpu_ex, k, o->cheb_max, &fs->cp, eta, g, ok, err) ||
+        if (ed_gpu_gradient(fs->gpu_ex, k, o->cheb_max, &fs->cp, eta, 0, g, ok, err) ||
             ed_gpu_download_lam(fs->gpu_ex, lam_out, err))
             goto out;
         log_inner_gpu(fs, fs->gpu_ex, 1);
@@ -358,6 +358,20 @@ int fs_initial_state(ed_fit_state *fs, const double *k, ed_err *err)
     fs->factor_fresh = 1;
     return 0;
 }
+
+/* --eta opt for the adjoint: a <- eta a with the eta that minimises the
+ * adjoint system's own initial residual |r - H (eta a)| (ed_eta_adjoint),
+ * clamped to [0, ADJOINT_ETA_MAX], not the forward's eta of eq. 14. The
+ * paper sets eta by this criterion and shows it on the forward's
+ * linearised system; the forward's eta measures how well x - x_prev
+ * extrapolates, which says nothing about lam. Near a minimum it is often 0
+ * (x barely moves), and a <- 0 restarts the adjoint from zero: on the
+ * small teddy at an objective of 2.6e-5, B = 1024 Chebyshev iterations
+ * from zero left a relative residual of 8e-3 and a gradient 85% off the
+ * exact one (cosine 0.82), and L-BFGS's line searches failed along it.
+ * The clamp keeps eta a decay factor; the least-squares eta itself can
+ * never raise the starting residual above that of a = 0. */
+#define ADJOINT_ETA_MAX 1.0
 
 /* Optimal eta of eq. 14, clamped to [0, eta0]. */
 static double eta_optimal(ed_fit_state *fs, int j, const double *k)
@@ -554,9 +568,10 @@ static int fs_gradient_gpu(ed_fit_state *fs, const double *k, double *g, ed_err 
     if (!eta)
         return ed_errf(err, "out of memory");
     for (int j = 0; j < fs->J; j++)
-        eta[j] = fs->o->eta_opt ? fs->eta[j] : fs->o->eta;
+        eta[j] = fs->o->eta_opt ? 1.0 : fs->o->eta;
     int iters = fs->o->exact ? fs->o->cheb_max : fs->B;
-    int rc = ed_gpu_gradient(fs->gpu, k, iters, &fs->cp, eta, g, fs->trial_ok, err);
+    int rc = ed_gpu_gradient(fs->gpu, k, iters, &fs->cp, eta, fs->o->eta_opt ? ADJOINT_ETA_MAX : 0,
+                             g, fs->trial_ok, err);
     free(eta);
     fs->adj_s += ed_now() - t0;
     if (rc)
@@ -619,16 +634,18 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
                 continue;
             }
         } else {
-            /* warm start a <- eta a (section 5.3) */
-            double eta = o->eta_opt ? fs->eta[j] : o->eta;
-            for (int i = 0; i < fs->n; i++)
-                fs->lam[j][i] *= eta;
+            /* warm start a <- eta a (section 5.3): a fixed eta, or with
+             * --eta opt the adjoint's own optimal one (ADJOINT_ETA_MAX) */
+            if (!o->eta_opt)
+                for (int i = 0; i < fs->n; i++)
+                    fs->lam[j][i] *= o->eta;
             ed_adjoint_stats ast;
             double *hv = malloc(sizeof(double) * (size_t)fs->n);
             int iters = o->exact ? o->cheb_max : fs->B;
             double tol = o->exact ? o->cheb_tol : 0;
-            int rc = adjoint_chebyshev(sys, j, k, x, r, fs->lam[j], iters, tol, &fs->cp, &fs->cw[j],
-                                       hv, &ast, &errs[j]);
+            int rc =
+                adjoint_chebyshev(sys, j, k, x, r, fs->lam[j], o->eta_opt ? ADJOINT_ETA_MAX : 0,
+                                  iters, tol, &fs->cp, &fs->cw[j], hv, &ast, &errs[j]);
             free(hv);
             if (rc < 0) {
                 bad++;

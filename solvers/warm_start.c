@@ -24,3 +24,14 @@ double ed_eta_linearized(const ed_system *sys, int j, const double *k, const dou
     }
     return den > 0 ? num / den : 0;
 }
+
+double ed_eta_adjoint(const double *r, const double *hl, int n)
+{
+    double num = 0, den = 0;
+    for (int i = 0; i < n; i++) {
+        num += r[i] * hl[i];
+        den += hl[i] * hl[i];
+    }
+    double eta = den > 0 ? num / den : 0;
+    return isfinite(eta) ? eta : 0;
+}

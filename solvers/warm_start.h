@@ -13,4 +13,9 @@
 double ed_eta_linearized(const ed_system *sys, int j, const double *k, const double *x,
                          const double *xprev, double *d, double *hd, double *grad);
 
+/* The adjoint's warm start a <- eta a by the same criterion: the eta that
+ * minimises the initial residual | r - H (eta lam) |^2 of H lam = r, given
+ * hl = H lam. Unclamped; 0 when H lam = 0 or a product is not finite. */
+double ed_eta_adjoint(const double *r, const double *hl, int n);
+
 #endif

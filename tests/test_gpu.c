@@ -87,6 +87,7 @@ typedef struct {
     double **x, **xprev, **xt, **lam;
     ed_cheb_work *cw;
     double *hv, *d, *hd, *gr;
+    double *adj_eta; /* per sample: the last adjoint's warm-start scale */
 } cpu_ref;
 
 static void cpu_init(cpu_ref *c, const ed_system *sys)
@@ -107,6 +108,7 @@ static void cpu_init(cpu_ref *c, const ed_system *sys)
         memcpy(c->xprev[j], sys->mesh->X, sizeof(double) * (size_t)c->n);
     }
     c->hv = malloc(sizeof(double) * (size_t)c->n);
+    c->adj_eta = calloc((size_t)c->J, sizeof(double));
     c->d = malloc(sizeof(double) * (size_t)c->n);
     c->hd = malloc(sizeof(double) * (size_t)c->n);
     c->gr = malloc(sizeof(double) * (size_t)c->n);
@@ -122,6 +124,7 @@ static void cpu_free(cpu_ref *c)
         ed_cheb_work_free(&c->cw[j]);
     free(c->cw);
     free(c->hv);
+    free(c->adj_eta);
     free(c->d);
     free(c->hd);
     free(c->gr);
@@ -179,10 +182,10 @@ static void cpu_accept(cpu_ref *c)
 }
 
 /* fs_gradient for the Chebyshev adjoint, elastic part (tol, its_out: as
- * for cpu_trial_tol) */
+ * for cpu_trial_tol; eta_max: adjoint_chebyshev's) */
 static void cpu_gradient_tol(cpu_ref *c, const double *k, int iters, double tol,
-                             const ed_cheb_params *cp, const double *eta, double *grad, int *ok,
-                             int *resets, int *its_out)
+                             const ed_cheb_params *cp, const double *eta, double eta_max,
+                             double *grad, int *ok, int *resets, int *its_out)
 {
     const ed_system *sys = c->sys;
     memset(grad, 0, sizeof(double) * (size_t)sys->mesh->nt);
@@ -193,9 +196,10 @@ static void cpu_gradient_tol(cpu_ref *c, const double *k, int iters, double tol,
             c->lam[j][i] *= eta[j];
         ed_adjoint_stats ast;
         ed_err err;
-        int rc = adjoint_chebyshev(sys, j, k, c->x[j], r, c->lam[j], iters, tol, cp, &c->cw[j],
-                                   c->hv, &ast, &err);
+        int rc = adjoint_chebyshev(sys, j, k, c->x[j], r, c->lam[j], eta_max, iters, tol, cp,
+                                   &c->cw[j], c->hv, &ast, &err);
         ok[j] = rc >= 0;
+        c->adj_eta[j] = ast.eta;
         resets[j] = ast.resets;
         if (its_out)
             its_out[j] = ast.iters;
@@ -206,9 +210,9 @@ static void cpu_gradient_tol(cpu_ref *c, const double *k, int iters, double tol,
 }
 
 static void cpu_gradient(cpu_ref *c, const double *k, int iters, const ed_cheb_params *cp,
-                         const double *eta, double *grad, int *ok, int *resets)
+                         const double *eta, double eta_max, double *grad, int *ok, int *resets)
 {
-    cpu_gradient_tol(c, k, iters, 0, cp, eta, grad, ok, resets, NULL);
+    cpu_gradient_tol(c, k, iters, 0, cp, eta, eta_max, grad, ok, resets, NULL);
 }
 
 typedef struct {
@@ -288,9 +292,18 @@ static void compare(const ed_system *sys, ed_gpu *g, const tolerances *tol, cons
         }
         if (s == 3)
             break;
-        /* gradient at the accepted state, warm start eta */
-        cpu_gradient(&c, steps[s].k, B, cp, eta_c, gr_c, ok_c, rs_c);
-        rc = ed_gpu_gradient(g, steps[s].k, B, cp, eta_c, gr_g, ok_g, &err);
+        /* gradient at the accepted state, warm start eta; the third, in
+         * double, as under --eta opt: the adjoint's own optimal eta
+         * instead. Not in float: from that closer start the quadratic's
+         * rises are below float's noise allowance (tol_noise), so the GPU
+         * skips a safeguard reset that the CPU makes (cube res 4: 1 reset
+         * against 2, lam 6e-3 apart); emu_fit_gpu.sh compares float fits,
+         * which use it, by their final k_rel_err */
+        double eta_max = s == 2 && !strcmp(tol->name, "double") ? 1.0 : 0.0, eta_a[16];
+        for (int j = 0; j < J && j < 16; j++)
+            eta_a[j] = eta_max > 0 ? 1.0 : eta_c[j];
+        cpu_gradient(&c, steps[s].k, B, cp, eta_a, eta_max, gr_c, ok_c, rs_c);
+        rc = ed_gpu_gradient(g, steps[s].k, B, cp, eta_a, eta_max, gr_g, ok_g, &err);
         CHECK(rc == 0, "%s: GPU gradient %d: %s", tol->name, s, err.msg);
         ed_gpu_get_resets(g, NULL, rs_g);
         CHECK(ed_gpu_download_lam(g, lg, &err) == 0, "download lam: %s", err.msg);
@@ -308,6 +321,14 @@ static void compare(const ed_system *sys, ed_gpu *g, const tolerances *tol, cons
         CHECK(dl <= tol->tol_lam, "%s adjoint %d: %.3g > %.3g", tol->name, s, dl, tol->tol_lam);
         for (int j = 0; j < J; j++)
             CHECK(ok_g[j] && ok_c[j], "%s gradient %d ok %d", tol->name, s, j);
+        if (eta_max > 0) {
+            int inner = 0;
+            for (int j = 0; j < J; j++) {
+                printf("  sample %d: adjoint eta %.9f\n", j, c.adj_eta[j]);
+                inner += c.adj_eta[j] > 0 && c.adj_eta[j] < eta_max;
+            }
+            CHECK(inner > 0, "gradient %d exercises the adjoint's own eta unclamped", s);
+        }
     }
 
     /* restore: the accepted states and lam from before the last trial */
@@ -425,8 +446,8 @@ static void compare_tol(const ed_system *sys, ed_gpu *g, const double *k1, const
             CHECK_CLOSE(mis_g[j], mis_c[j], 1e-9, "tol trial misfit");
         }
         /* adjoint at the accepted states, warm start eta */
-        cpu_gradient_tol(&c, ks[s], cap, tol, cp, eta_c, gr_c, ok_c, rs_c, it_c);
-        CHECK(ed_gpu_gradient(g, ks[s], cap, cp, eta_c, gr_g, ok_g, &err) == 0,
+        cpu_gradient_tol(&c, ks[s], cap, tol, cp, eta_c, 0, gr_c, ok_c, rs_c, it_c);
+        CHECK(ed_gpu_gradient(g, ks[s], cap, cp, eta_c, 0, gr_g, ok_g, &err) == 0,
               "%s tol gradient %d: %s", name, s, err.msg);
         ed_gpu_get_inner(g, 1, it_g, NULL, rr_g);
         CHECK(ed_gpu_download_lam(g, lg, &err) == 0, "download lam: %s", err.msg);
@@ -503,8 +524,10 @@ static void bench(int res, const char *peak_name, double peak)
         return;
     }
     int J = ds.nsamples, nt = ds.mesh.nt, iters = 256, outer = 4;
-    double *grad = malloc(sizeof(double) * nt), mis[16], eta[16];
+    double *grad = malloc(sizeof(double) * nt), mis[16], eta[16], one[16];
     int ok[16];
+    for (int j = 0; j < 16; j++)
+        one[j] = 1; /* the adjoint's warm start under --eta opt: its own eta */
     printf("bench: cube res %d, %d tets, %d vertices, %d samples, A = B = %d, on %s (peak %.0f "
            "GB/s)\n",
            res, nt, ds.mesh.nv, J, iters, peak_name, peak);
@@ -525,7 +548,7 @@ static void bench(int res, const char *peak_name, double peak)
                     ed_gpu_get_stats(g, &st, 1);
                 ed_gpu_forward_trial(g, kt, iters, &cp, 1, 0, 0.9, mis, eta, ok, &err);
                 ed_gpu_accept(g);
-                ed_gpu_gradient(g, kt, iters, &cp, eta, grad, ok, &err);
+                ed_gpu_gradient(g, kt, iters, &cp, one, 1.0, grad, ok, &err);
             }
             ed_gpu_get_stats(g, &st, 0);
             printf("bench %-6s %-7s %-6s: forward %.3f ms (%.0f GB/s), adjoint %.3f ms (%.0f GB/s) "

@@ -153,7 +153,7 @@ int main(void)
     double *hv = malloc(sizeof(double) * n);
     ed_misfit(&ds.samples[0], nv, ev.x[0], r);
     ed_adjoint_stats ast;
-    rc = adjoint_chebyshev(&sys, 0, k, ev.x[0], r, lam, 200000, 1e-11, &cp, &cw, hv, &ast, &err);
+    rc = adjoint_chebyshev(&sys, 0, k, ev.x[0], r, lam, 0, 200000, 1e-11, &cp, &cw, hv, &ast, &err);
     CHECK(rc == 0, "Chebyshev adjoint converged (rc %d, residual %.3g, %d iterations)", rc,
           ast.rel_res, ast.iters);
     double dl = diffnrm(n, lam, ev.lam[0]);
@@ -161,6 +161,38 @@ int main(void)
           nrm(n, ev.lam[0]));
     printf("chebyshev adjoint: %d iterations, residual %.2e, relative difference %.2e\n", ast.iters,
            ast.rel_res, dl / nrm(n, ev.lam[0]));
+
+    /* the adjoint's own optimal eta (--eta opt): a warm start 1.7 lam* is
+     * scaled back to lam* (eta = 1/1.7, residual ~0 with no iteration);
+     * for a perturbed start eta minimises |r - eta H lam0| and the clamp
+     * holds */
+    {
+        double *l0 = malloc(sizeof(double) * n), *hl = malloc(sizeof(double) * n);
+        for (int i = 0; i < n; i++)
+            l0[i] = 1.7 * ev.lam[0][i];
+        adjoint_chebyshev(&sys, 0, k, ev.x[0], r, l0, 10.0, 0, 0, &cp, &cw, hv, &ast, &err);
+        CHECK(fabs(ast.eta - 1 / 1.7) <= 1e-9 && ast.rel_res <= 1e-9 && ast.iters == 0,
+              "adjoint eta of 1.7 lam*: %.12f (1/1.7 = %.12f), residual %.3g", ast.eta, 1 / 1.7,
+              ast.rel_res);
+        for (int i = 0; i < n; i++)
+            l0[i] = ev.lam[0][i] * (1.3 + 0.5 * sin(0.37 * i));
+        ed_system_hvp(&sys, 0, k, ev.x[0], l0, hl);
+        double e = ed_eta_adjoint(r, hl, n), val[3], cand[3] = {e, e - 0.01, e + 0.01};
+        for (int c = 0; c < 3; c++) {
+            val[c] = 0;
+            for (int i = 0; i < n; i++)
+                val[c] += (r[i] - cand[c] * hl[i]) * (r[i] - cand[c] * hl[i]);
+        }
+        CHECK(e > 0 && val[0] < val[1] && val[0] < val[2],
+              "adjoint eta %.6f minimises |r - eta H lam0| (%.6e, %.6e, %.6e)", e, val[0], val[1],
+              val[2]);
+        double clamp = 0.5 * e;
+        adjoint_chebyshev(&sys, 0, k, ev.x[0], r, l0, clamp, 0, 0, &cp, &cw, hv, &ast, &err);
+        CHECK(ast.eta == clamp, "adjoint eta clamped to %.6f: %.6f", clamp, ast.eta);
+        printf("adjoint eta: 1.7 lam* scaled by %.9f; perturbed start %.6f\n", 1 / 1.7, e);
+        free(l0);
+        free(hl);
+    }
 
     /* eta of eq. 14 minimises the linearised residual |eta J d + f|:
      * compare with nearby values and with 0, 0.9 and 1 */

@@ -5,14 +5,17 @@
 #include <string.h>
 
 #include "log.h"
+#include "warm_start.h"
 
 int adjoint_chebyshev(const ed_system *sys, int j, const double *k, const double *x,
-                      const double *r, double *lam, int iters, double tol, const ed_cheb_params *p,
-                      ed_cheb_work *w, double *hv, ed_adjoint_stats *st, ed_err *err)
+                      const double *r, double *lam, double eta_max, int iters, double tol,
+                      const ed_cheb_params *p, ed_cheb_work *w, double *hv, ed_adjoint_stats *st,
+                      ed_err *err)
 {
     double t0 = ed_now();
     int n = sys->n, nv = sys->mesh->nv;
     memset(st, 0, sizeof *st);
+    st->eta = 1;
     double rn = 0;
     for (int i = 0; i < n; i++)
         rn += r[i] * r[i];
@@ -32,6 +35,15 @@ int adjoint_chebyshev(const ed_system *sys, int j, const double *k, const double
     double *res = w->g, *prev = w->xprev, *nw = w->xnew;
     /* residual and quadratic at the warm start */
     ed_system_hvp_cached(sys, j, A, k, x, lam, hv);
+    if (eta_max > 0) {
+        /* H is linear: H (eta lam) = eta H lam, no second product */
+        double eta = fmin(fmax(ed_eta_adjoint(r, hv, n), 0), eta_max);
+        for (int i = 0; i < n; i++) {
+            lam[i] *= eta;
+            hv[i] *= eta;
+        }
+        st->eta = eta;
+    }
     double Q = 0, rr = 0;
     for (int i = 0; i < n; i++) {
         res[i] = r[i] - hv[i];

@@ -74,12 +74,15 @@ int ed_gpu_forward_trial(ed_gpu *g, const double *k, int iters, const ed_cheb_pa
 void ed_gpu_accept(ed_gpu *g);
 
 /* Adjoint at the accepted states: r = S^T(Sx - y); lam <- eta_j lam
- * (warm start, eta: J values); `iters` Jacobi+Chebyshev iterations (tol 0);
+ * (warm start, eta: J values), then with eta_max > 0 lam <- e lam with e
+ * the ed_eta_adjoint of lam clamped to [0, eta_max], as adjoint_chebyshev
+ * does (one more Hessian-vector product); `iters` Jacobi+Chebyshev
+ * iterations (tol 0);
  * then grad[t] = -sum_j (d grad E_j/dk_t) . lam_j (nt doubles; elastic part
  * only, the host adds grad R), over the samples with ok[j] = 1 (ok may be
  * NULL; 0 marks a non-finite adjoint, left out of grad as on the CPU). */
 int ed_gpu_gradient(ed_gpu *g, const double *k, int iters, const ed_cheb_params *p,
-                    const double *eta, double *grad, int *ok, ed_err *err);
+                    const double *eta, double eta_max, double *grad, int *ok, ed_err *err);
 
 /* Inner solves to a tolerance (the exact Type-II and Type-III methods):
  * with tol > 0, each sample's forward (adjoint) stops as soon as its

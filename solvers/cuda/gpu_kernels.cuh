@@ -1148,6 +1148,29 @@ __global__ void k_adj_begin(SampleCtl *ctl, const double *acc, const double *eta
     c->bn = sqrt(acc[j * NACC + A_RN2]);
 }
 
+// The adjoint's optimal eta (ed_eta_adjoint) on top of the host's eta_h:
+// acc holds r.H lam and |H lam|^2 of the unscaled lam, so the factor for
+// eta_h lam (what adjoint_chebyshev scales) is e = r.H lam / (eta_h |H lam|^2),
+// clamped to [0, eta_max] (0 when not finite); eta = eta_h e. Clears the
+// evaluation's energy sums for the warm start's own.
+__global__ void k_adj_eta(SampleCtl *ctl, const double *acc, double eta_max, int J)
+{
+    int j = blockIdx.x * blockDim.x + threadIdx.x;
+    if (j >= J)
+        return;
+    SampleCtl *c = ctl + j;
+    const double *a = acc + j * NACC;
+    double num = a[A_NUM], den = c->eta * a[A_DEN];
+    double e = den > 0 ? num / den : 0;
+    if (!(e > 0) || !isfinite(e))
+        e = 0;
+    if (e > eta_max)
+        e = eta_max;
+    c->eta *= e;
+    c->En = c->Eabs = 0;
+    c->bad = 0;
+}
+
 // End of a call: ok and the outputs.
 // mode 0 (forward): ok = started && |g|^2 finite && misfit finite;
 // mode 1 (adjoint): ok = r = 0 || |H lam - r|^2 finite.

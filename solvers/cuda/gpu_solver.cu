@@ -897,7 +897,7 @@ static int forward_trial(Ctx<T> &c, const double *k, int iters, const ed_cheb_pa
 
 template <class T>
 static int gradient(Ctx<T> &c, const double *k, int iters, const ed_cheb_params *p,
-                    const double *eta, double *grad, int *ok, ed_err *err)
+                    const double *eta, double eta_max, double *grad, int *ok, ed_err *err)
 {
     const int J = c.J, nv = c.nv, nt = c.nt;
     const double S = sizeof(T);
@@ -929,6 +929,16 @@ static int gradient(Ctx<T> &c, const double *k, int iters, const ed_cheb_params 
                nv) ||
         launch(c, k_adj_begin, gs, TPB_S, 0, err, c.ctl, (const double *)c.acc,
                (const double *)c.eta, J))
+        return -1;
+    // the adjoint's own optimal eta: H lam, r.H lam, |H lam|^2, then
+    // k_adj_eta sets eta (times the host's) as adjoint_chebyshev does
+    if (eta_max > 0 &&
+        (evaluate(c, 1, XA, L, P2_0, (const T *)nullptr, err) ||
+         launch(c, k_dot<T>, gv, TPB, (double)J * nv * 6 * S, err, c.ctl, R, P2_0, c.acc,
+                (int)A_NUM, nv) ||
+         launch(c, k_dot<T>, gv, TPB, (double)J * nv * 3 * S, err, c.ctl, P2_0, P2_0, c.acc,
+                (int)A_DEN, nv) ||
+         launch(c, k_adj_eta, gs, TPB_S, 0, err, c.ctl, (const double *)c.acc, eta_max, J)))
         return -1;
     // warm start eta lam, its quadratic, D^-1, the iterations
     if (launch(c, k_warm<T>, gv, TPB, (double)J * nv * 6 * S, err, c.ctl, L, L, P3_0, nv, 2) ||
@@ -1145,9 +1155,10 @@ extern "C" void ed_gpu_accept(ed_gpu *g)
 }
 
 extern "C" int ed_gpu_gradient(ed_gpu *g, const double *k, int iters, const ed_cheb_params *p,
-                               const double *eta, double *grad, int *ok, ed_err *err)
+                               const double *eta, double eta_max, double *grad, int *ok,
+                               ed_err *err)
 {
-    auto f = [&](auto &c) { return gradient(c, k, iters, p, eta, grad, ok, err); };
+    auto f = [&](auto &c) { return gradient(c, k, iters, p, eta, eta_max, grad, ok, err); };
     return DISPATCH(g, f);
 }
 

@@ -86,13 +86,14 @@ void ed_gpu_accept(ed_gpu *g)
 }
 
 int ed_gpu_gradient(ed_gpu *g, const double *k, int iters, const ed_cheb_params *p,
-                    const double *eta, double *grad, int *ok, ed_err *err)
+                    const double *eta, double eta_max, double *grad, int *ok, ed_err *err)
 {
     (void)g;
     (void)k;
     (void)iters;
     (void)p;
     (void)eta;
+    (void)eta_max;
     (void)grad;
     (void)ok;
     return ed_errf(err, "GPU solver unavailable: %s", ED_NO_CUDA);
