@@ -19,7 +19,7 @@ typedef struct {
     int A_max, B_max;                    /* cap when the watchdog grows them */
     int P;                               /* watchdog period (inexact) */
     double eta;                          /* warm-start decay factor, used when !eta_opt */
-    int eta_opt;                         /* eq. 14, clamped to [0, eta0] */
+    int eta_opt; /* x: eq. 14, clamped to [0, eta0]; a: the adjoint's own (fit_state.c) */
     double eta0;
     int dual_step;      /* larger step where k increases */
     double dual_ratio;  /* step_up / step */

@@ -292,18 +292,21 @@ static void compare(const ed_system *sys, ed_gpu *g, const tolerances *tol, cons
         }
         if (s == 3)
             break;
-        /* gradient at the accepted state, warm start eta; the third, in
-         * double, as under --eta opt: the adjoint's own optimal eta
-         * instead. Not in float: from that closer start the quadratic's
-         * rises are below float's noise allowance (tol_noise), so the GPU
-         * skips a safeguard reset that the CPU makes (cube res 4: 1 reset
-         * against 2, lam 6e-3 apart); emu_fit_gpu.sh compares float fits,
-         * which use it, by their final k_rel_err */
-        double eta_max = s == 2 && !strcmp(tol->name, "double") ? 1.0 : 0.0, eta_a[16];
+        /* gradient at the accepted state, warm start eta; the third with
+         * the adjoint's own optimal eta on top (--eta opt's, there over
+         * eta = 1; 1.2 for sample 0, as the GPU's factor divides by it).
+         * In float that one runs no iteration: from the closer start the
+         * quadratic's rises fall below float's noise allowance (tol_noise)
+         * and the GPU skips a safeguard reset that the CPU makes (cube
+         * res 4: 1 reset against 2, lam 6e-3 apart); emu_fit_gpu.sh
+         * compares float fits, which iterate from it, by their k_rel_err */
+        int is_double = !strcmp(tol->name, "double");
+        double eta_max = s == 2 ? 1.0 : 0.0, eta_a[16];
+        int B_s = s == 2 && !is_double ? 0 : B;
         for (int j = 0; j < J && j < 16; j++)
-            eta_a[j] = eta_max > 0 ? 1.0 : eta_c[j];
-        cpu_gradient(&c, steps[s].k, B, cp, eta_a, eta_max, gr_c, ok_c, rs_c);
-        rc = ed_gpu_gradient(g, steps[s].k, B, cp, eta_a, eta_max, gr_g, ok_g, &err);
+            eta_a[j] = eta_max > 0 ? (j == 0 ? 1.2 : 1.0) : eta_c[j];
+        cpu_gradient(&c, steps[s].k, B_s, cp, eta_a, eta_max, gr_c, ok_c, rs_c);
+        rc = ed_gpu_gradient(g, steps[s].k, B_s, cp, eta_a, eta_max, gr_g, ok_g, &err);
         CHECK(rc == 0, "%s: GPU gradient %d: %s", tol->name, s, err.msg);
         ed_gpu_get_resets(g, NULL, rs_g);
         CHECK(ed_gpu_download_lam(g, lg, &err) == 0, "download lam: %s", err.msg);
@@ -311,9 +314,9 @@ static void compare(const ed_system *sys, ed_gpu *g, const tolerances *tol, cons
         double gn = 0;
         for (int t = 0; t < nt; t++)
             gn += gr_c[t] * gr_c[t];
-        printf("%s gradient %d: |g_gpu - g_cpu| / |g_cpu| = %.2e, |lam_gpu - lam_cpu| / |lam| = "
-               "%.2e, |g| = %.6e, adjoint resets (gpu/cpu)",
-               tol->name, s, dg, dl, sqrt(gn));
+        printf("%s gradient %d (B = %d): |g_gpu - g_cpu| / |g_cpu| = %.2e, |lam_gpu - lam_cpu| / "
+               "|lam| = %.2e, |g| = %.6e, adjoint resets (gpu/cpu)",
+               tol->name, s, B_s, dg, dl, sqrt(gn));
         for (int j = 0; j < J; j++)
             printf(" %d/%d", rs_g[j], rs_c[j]);
         printf("\n");

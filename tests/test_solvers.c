@@ -164,20 +164,28 @@ int main(void)
 
     /* the adjoint's own optimal eta (--eta opt): a warm start 1.7 lam* is
      * scaled back to lam* (eta = 1/1.7, residual ~0 with no iteration);
-     * for a perturbed start eta minimises |r - eta H lam0| and the clamp
-     * holds */
+     * -lam* gets eta = 0 (the lower clamp: a = 0); for a perturbed start
+     * eta minimises |r - eta H lam0| (against eta (1 -+ 1e-3)) and the
+     * upper clamp holds */
     {
         double *l0 = malloc(sizeof(double) * n), *hl = malloc(sizeof(double) * n);
         for (int i = 0; i < n; i++)
             l0[i] = 1.7 * ev.lam[0][i];
-        adjoint_chebyshev(&sys, 0, k, ev.x[0], r, l0, 10.0, 0, 0, &cp, &cw, hv, &ast, &err);
-        CHECK(fabs(ast.eta - 1 / 1.7) <= 1e-9 && ast.rel_res <= 1e-9 && ast.iters == 0,
+        rc = adjoint_chebyshev(&sys, 0, k, ev.x[0], r, l0, 10.0, 0, 0, &cp, &cw, hv, &ast, &err);
+        CHECK(rc == 0 && fabs(ast.eta - 1 / 1.7) <= 1e-9 && ast.rel_res <= 1e-9 && ast.iters == 0,
               "adjoint eta of 1.7 lam*: %.12f (1/1.7 = %.12f), residual %.3g", ast.eta, 1 / 1.7,
+              ast.rel_res);
+        double eta_back = ast.eta;
+        for (int i = 0; i < n; i++)
+            l0[i] = -ev.lam[0][i];
+        rc = adjoint_chebyshev(&sys, 0, k, ev.x[0], r, l0, 10.0, 0, 0, &cp, &cw, hv, &ast, &err);
+        CHECK(rc == 0 && ast.eta == 0 && nrm(n, l0) == 0 && fabs(ast.rel_res - 1) <= 1e-12,
+              "adjoint eta of -lam*: %.3g (0), |a| %.3g, residual %.6f (1)", ast.eta, nrm(n, l0),
               ast.rel_res);
         for (int i = 0; i < n; i++)
             l0[i] = ev.lam[0][i] * (1.3 + 0.5 * sin(0.37 * i));
         ed_system_hvp(&sys, 0, k, ev.x[0], l0, hl);
-        double e = ed_eta_adjoint(r, hl, n), val[3], cand[3] = {e, e - 0.01, e + 0.01};
+        double e = ed_eta_adjoint(r, hl, n), val[3], cand[3] = {e, e * (1 - 1e-3), e * (1 + 1e-3)};
         for (int c = 0; c < 3; c++) {
             val[c] = 0;
             for (int i = 0; i < n; i++)
@@ -187,9 +195,9 @@ int main(void)
               "adjoint eta %.6f minimises |r - eta H lam0| (%.6e, %.6e, %.6e)", e, val[0], val[1],
               val[2]);
         double clamp = 0.5 * e;
-        adjoint_chebyshev(&sys, 0, k, ev.x[0], r, l0, clamp, 0, 0, &cp, &cw, hv, &ast, &err);
-        CHECK(ast.eta == clamp, "adjoint eta clamped to %.6f: %.6f", clamp, ast.eta);
-        printf("adjoint eta: 1.7 lam* scaled by %.9f; perturbed start %.6f\n", 1 / 1.7, e);
+        rc = adjoint_chebyshev(&sys, 0, k, ev.x[0], r, l0, clamp, 0, 0, &cp, &cw, hv, &ast, &err);
+        CHECK(rc == 0 && ast.eta == clamp, "adjoint eta clamped to %.6f: %.6f", clamp, ast.eta);
+        printf("adjoint eta: 1.7 lam* scaled by %.9f; perturbed start %.6f\n", eta_back, e);
         free(l0);
         free(hl);
     }
