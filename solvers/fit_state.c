@@ -373,6 +373,19 @@ int fs_initial_state(ed_fit_state *fs, const double *k, ed_err *err)
  * never raise the starting residual above that of a = 0. */
 #define ADJOINT_ETA_MAX 1.0
 
+/* The adjoint's warm start, for the CPU and the GPU path alike: a <- pre a
+ * (the fixed eta, or 1 under --eta opt), then the solve's own scale in
+ * [0, adjoint_eta_max] (0: none). */
+static double adjoint_eta_pre(const ed_fit_opts *o)
+{
+    return o->eta_opt ? 1.0 : o->eta;
+}
+
+static double adjoint_eta_max(const ed_fit_opts *o)
+{
+    return o->eta_opt ? ADJOINT_ETA_MAX : 0;
+}
+
 /* Optimal eta of eq. 14, clamped to [0, eta0]. */
 static double eta_optimal(ed_fit_state *fs, int j, const double *k)
 {
@@ -568,10 +581,10 @@ static int fs_gradient_gpu(ed_fit_state *fs, const double *k, double *g, ed_err 
     if (!eta)
         return ed_errf(err, "out of memory");
     for (int j = 0; j < fs->J; j++)
-        eta[j] = fs->o->eta_opt ? 1.0 : fs->o->eta;
+        eta[j] = adjoint_eta_pre(fs->o);
     int iters = fs->o->exact ? fs->o->cheb_max : fs->B;
-    int rc = ed_gpu_gradient(fs->gpu, k, iters, &fs->cp, eta, fs->o->eta_opt ? ADJOINT_ETA_MAX : 0,
-                             g, fs->trial_ok, err);
+    int rc = ed_gpu_gradient(fs->gpu, k, iters, &fs->cp, eta, adjoint_eta_max(fs->o), g,
+                             fs->trial_ok, err);
     free(eta);
     fs->adj_s += ed_now() - t0;
     if (rc)
@@ -634,18 +647,17 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
                 continue;
             }
         } else {
-            /* warm start a <- eta a (section 5.3): a fixed eta, or with
-             * --eta opt the adjoint's own optimal one (ADJOINT_ETA_MAX) */
-            if (!o->eta_opt)
+            /* warm start a <- eta a (section 5.3, adjoint_eta_pre) */
+            double pre = adjoint_eta_pre(o);
+            if (pre != 1)
                 for (int i = 0; i < fs->n; i++)
-                    fs->lam[j][i] *= o->eta;
+                    fs->lam[j][i] *= pre;
             ed_adjoint_stats ast;
             double *hv = malloc(sizeof(double) * (size_t)fs->n);
             int iters = o->exact ? o->cheb_max : fs->B;
             double tol = o->exact ? o->cheb_tol : 0;
-            int rc =
-                adjoint_chebyshev(sys, j, k, x, r, fs->lam[j], o->eta_opt ? ADJOINT_ETA_MAX : 0,
-                                  iters, tol, &fs->cp, &fs->cw[j], hv, &ast, &errs[j]);
+            int rc = adjoint_chebyshev(sys, j, k, x, r, fs->lam[j], adjoint_eta_max(o), iters, tol,
+                                       &fs->cp, &fs->cw[j], hv, &ast, &errs[j]);
             free(hv);
             if (rc < 0) {
                 bad++;
