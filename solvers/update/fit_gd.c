@@ -149,13 +149,14 @@ int fit_gd(ed_fit_run *R)
             R->res->watchdog_backtracks++;
             fs_checkpoint_restore(&ck, fs);
             memcpy(k, k_ck, sizeof(double) * (size_t)nt);
+            fs->A = fs->A * 2 > o->A_max ? o->A_max : fs->A * 2;
+            fs->B = fs->B * 2 > o->B_max ? o->B_max : fs->B * 2;
+            /* the redo's first direction, with the new B */
             if (fs_gradient(fs, k, g, err) < 0)
                 goto fail;
             s_ck *= o->beta;
             s = s_ck;
             s_cap = s_ck;
-            fs->A = fs->A * 2 > o->A_max ? o->A_max : fs->A * 2;
-            fs->B = fs->B * 2 > o->B_max ? o->B_max : fs->B * 2;
             it_ck = it;
             if (strstr(event, "watchdog") == NULL) {
                 const char *why = strcmp(event, "nan-adjoint") == 0 ? "nan-adjoint"
