@@ -41,6 +41,9 @@ static void help(void)
         "                      for x; the Chebyshev adjoint's own, in [0, 1], for a)\n"
         "  --dual-step on|off  larger step where k increases (default on)\n"
         "  --dual-ratio R      step_up / step (default 1.5)\n"
+        "  --ls-refresh on|off inexact gradient descent: when 3 trials fail and a step of\n"
+        "                      0 fails too (the objective at k was too low), take that\n"
+        "                      forward at k as the new state and retry (default on)\n"
         "  --gamma G|auto      looseness of the inexact Armijo condition, eq. 12 (default auto)\n"
         "  --iters N           outer iteration budget (default 200; unlimited when only\n"
         "                      --time-limit is given)\n"
@@ -93,7 +96,7 @@ int cmd_fit(int argc, char **argv)
 {
     ed_args a = {argc, argv, 1, "fit"};
     const char *dir = NULL, *out = NULL, *mname = NULL, *fwd = NULL, *adj = NULL, *upd = NULL;
-    const char *eta = NULL, *dual = NULL, *gamma = NULL, *kfile = NULL;
+    const char *eta = NULL, *dual = NULL, *refresh = NULL, *gamma = NULL, *kfile = NULL;
     int lbfgs = 0, force = 0;
     const char *device = NULL, *precision = NULL, *exact_solver = NULL;
     int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1, lbfgs_ls = -1;
@@ -116,6 +119,7 @@ int cmd_fit(int argc, char **argv)
             ed_arg_str(&a, "--update", &upd) || ed_arg_int(&a, "--A", &A, 1, 1 << 20) ||
             ed_arg_int(&a, "--B", &B, 1, 1 << 20) || ed_arg_int(&a, "--P", &P, 1, 1 << 20) ||
             ed_arg_str(&a, "--eta", &eta) || ed_arg_str(&a, "--dual-step", &dual) ||
+            ed_arg_str(&a, "--ls-refresh", &refresh) ||
             ed_arg_double(&a, "--dual-ratio", &dual_ratio, 1, 100) ||
             ed_arg_str(&a, "--gamma", &gamma) || ed_arg_int(&a, "--iters", &iters, 0, 100000000) ||
             ed_arg_double(&a, "--time-limit", &time_limit, 0, 1e9) ||
@@ -228,6 +232,14 @@ int cmd_fit(int argc, char **argv)
             o.dual_step = 0;
         else
             ed_die("fit: --dual-step expects on or off, got '%s'", dual);
+    }
+    if (refresh) {
+        if (strcmp(refresh, "on") == 0)
+            o.ls_refresh = 1;
+        else if (strcmp(refresh, "off") == 0)
+            o.ls_refresh = 0;
+        else
+            ed_die("fit: --ls-refresh expects on or off, got '%s'", refresh);
     }
     if (dual_ratio > 0)
         o.dual_ratio = dual_ratio;

@@ -239,6 +239,9 @@ int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method
     json_object_set_new(op, "eta0", json_real(o->eta0));
     json_object_set_new(op, "dual_step", json_boolean(o->dual_step));
     json_object_set_new(op, "dual_ratio", json_real(o->dual_ratio));
+    /* in effect only under inexact gradient descent */
+    json_object_set_new(op, "ls_refresh",
+                        json_boolean(o->ls_refresh && o->update == ED_UPD_GD && !o->exact));
     json_object_set_new(op, "gamma", o->gamma_auto ? json_string("auto") : json_real(o->gamma));
     json_object_set_new(op, "armijo", json_real(o->armijo));
     json_object_set_new(op, "beta", json_real(o->beta));
@@ -314,6 +317,7 @@ int ed_run_write_summary(const char *dir, const char *method, const ed_fit_resul
     json_object_set_new(root, "watchdog_passes", json_integer(r->watchdog_passes));
     json_object_set_new(root, "watchdog_backtracks", json_integer(r->watchdog_backtracks));
     json_object_set_new(root, "lbfgs_restarts", json_integer(r->lbfgs_restarts));
+    json_object_set_new(root, "ls_refreshes", json_integer(r->ls_refreshes));
     json_object_set_new(root, "nan_events", json_integer(r->nan_events));
     json_object_set_new(root, "A_final", json_integer(r->A_final));
     json_object_set_new(root, "B_final", json_integer(r->B_final));

@@ -10,8 +10,9 @@
 #   eta    type2-inexact with --eta 0, 0.9, 1 and opt
 #   dual   type2-inexact with --dual-step off, on (ratio 1.5) and --dual-ratio 3
 #   gamma  type2-inexact with --gamma auto and 0 (the strict Armijo condition)
+#   refresh  type2-inexact with --ls-refresh on and off
 # type2-inexact with its defaults (eta opt, dual step on with ratio 1.5, gamma
-# auto) is run once and appears in every group.
+# auto, objective refresh on) is run once and appears in every group.
 #
 # Environment:
 #   BENCH_VARIANTS_TIME  seconds per fit (default 60)
@@ -92,6 +93,7 @@ RUNS=(
     "type2-inexact-dual-off|--method type2-inexact --dual-step off"
     "type2-inexact-dual-ratio3|--method type2-inexact --dual-ratio 3"
     "type2-inexact-gamma0|--method type2-inexact --gamma 0"
+    "type2-inexact-refresh-off|--method type2-inexact --ls-refresh off"
 )
 # group | label=run folder ...
 GROUPS_=(
@@ -100,6 +102,7 @@ GROUPS_=(
     "eta|eta-0=type2-inexact-eta0 eta-0.9=type2-inexact-eta0.9 eta-1=type2-inexact-eta1 eta-opt=type2-inexact"
     "dual|dual-off=type2-inexact-dual-off dual-on-ratio1.5=type2-inexact dual-on-ratio3=type2-inexact-dual-ratio3"
     "gamma|gamma-auto=type2-inexact gamma-0=type2-inexact-gamma0"
+    "refresh|refresh-on=type2-inexact refresh-off=type2-inexact-refresh-off"
 )
 # the selected groups, and the runs that they show (in the order of RUNS)
 JOBS=${BENCH_VARIANTS_JOBS:-1}
@@ -114,7 +117,7 @@ if [ -n "${BENCH_VARIANTS_GROUPS:-}" ]; then
                 found=1
             fi
         done
-        [ $found = 1 ] || die "BENCH_VARIANTS_GROUPS: unknown group '$want' (pairs, lbfgs, eta, dual, gamma)"
+        [ $found = 1 ] || die "BENCH_VARIANTS_GROUPS: unknown group '$want' (pairs, lbfgs, eta, dual, gamma, refresh)"
     done
     GROUPS_=("${sel[@]}")
 fi
@@ -338,7 +341,8 @@ md.append("- reduction: obj_exact_initial / obj_exact_final from summary.json; t
           "acceptance asks for >= 100x on this teddy.")
 md.append("- events: counts of the `event` column of iterations.csv (start, end and tau3 "
           "changes left out; restored-checkpoint: the fit returned the last verified point).")
-md.append("- type2-inexact with its defaults (eta opt, dual step on with ratio 1.5, gamma auto) is "
+md.append("- type2-inexact with its defaults (eta opt, dual step on with ratio 1.5, gamma auto, "
+          "--ls-refresh on) is "
           "one run, shown in every group.")
 md.append("")
 md.append("Stop reasons: " + "; ".join("%s: %s (%s s)" % (t["run"], t["stop"], t["time_s"])

@@ -30,6 +30,9 @@ typedef struct {
     double step_growth; /* next iteration starts from step * growth */
     double step0;       /* 0: auto (largest first change 10% of k) */
     int max_backtracks;
+    int ls_refresh;    /* inexact gradient descent: when a step of 0 also fails eq. 12
+                          after 3 failed trials, take that forward at k as the new
+                          state (the objective refresh of fit_gd.c) */
     int iters;         /* outer iteration budget */
     double time_limit; /* seconds, 0: none */
     double target;     /* stop when the exact objective is <= target (0: off) */
@@ -85,6 +88,7 @@ typedef struct {
     double obj_exact_initial, obj_exact_final;
     double k_rel_err_initial, k_rel_err_final;
     int watchdog_passes, watchdog_backtracks, lbfgs_restarts, nan_events;
+    int ls_refreshes; /* objective refreshes of gradient descent (fit_gd.c) */
     int A_final, B_final;
     double gamma;
     double rho, alpha_jacobi;

@@ -100,6 +100,57 @@ import csv,sys
 r=list(csv.DictReader(open('$T/starved/iterations.csv')))
 sys.exit(0 if any('backtrack' in x['event'] for x in r) and max(int(x['A']) for x in r) > 2 else 1)"
 
+# objective refresh (fit_gd.c): at A = B = 16 some line searches find the
+# inexact objective at k itself too low, and take a forward at that same k
+# instead. The run stopped at the first refresh ends at the same k as the
+# run stopped one row before (k.txt identical, both end rows carrying the
+# exact objective there), and its inexact objective is closer to the exact
+# one. Off: the same rows up to there, then that line search halves on.
+rfit() { "$ED" fit "$T/c4" --method type2-inexact --A 16 --B 16 --threads 1 -q "$@"; }
+rfit --iters 40 -o "$T/rf"
+ok test $? -eq 0
+ok check_run "$T/rf" 20
+r=$(python3 -c "
+import csv, sys
+rows = list(csv.DictReader(open('$T/rf/iterations.csv')))
+print(next((int(x['iter']) for x in rows if x['event'] == 'objective-refresh'
+            and rows[int(x['iter']) - 1]['event'] in ('', 'watchdog-pass')), 0))")
+ok test "$r" -ge 2
+rfit --iters $((r - 1)) -o "$T/rf_before"
+ok test $? -eq 0
+rfit --iters "$r" -o "$T/rf_after"
+ok test $? -eq 0
+ok cmp -s "$T/rf_before/k.txt" "$T/rf_after/k.txt"
+rfit --iters 40 --ls-refresh off -o "$T/rfoff"
+ok test $? -eq 0
+ok check_run "$T/rfoff" 2
+ok python3 - "$T" "$r" <<'PY'
+import csv, json, sys
+t, r = sys.argv[1], int(sys.argv[2])
+rd = lambda d: list(csv.DictReader(open(t + "/" + d + "/iterations.csv")))
+full, before, after, off = rd("rf"), rd("rf_before"), rd("rf_after"), rd("rfoff")
+b, a = before[-1], after[-1]
+eb, ea = float(b["obj_exact"]), float(a["obj_exact"])
+ib, ia = float(b["obj_inexact"]), float(a["obj_inexact"])
+print("refresh at row %d: exact %.12e / %.12e, inexact error %.2e -> %.2e; off: %s backtracks there"
+      % (r, eb, ea, abs(ib - eb) / eb, abs(ia - ea) / ea, off[r]["backtracks"]))
+js = lambda d, f: json.load(open(t + "/" + d + "/" + f))
+refresh_rows = sum("objective-refresh" in x["event"] for x in full)
+same = lambda x, y, n: all(p["obj_inexact"] == q["obj_inexact"] for p, q in zip(x[:n], y[:n]))
+ok = (len(before) == r and len(after) == r + 1 and int(a["iter"]) == r
+      and same(full, after, r + 1) and same(full, before, r) and same(full, off, r)
+      and a["event"] == "objective-refresh;end" and "restored" not in b["event"]
+      and abs(ea - eb) <= 1e-9 * eb and abs(ia - ea) < abs(ib - eb)
+      and js("rf", "summary.json")["ls_refreshes"] == refresh_rows
+      and js("rf", "meta.json")["options"]["ls_refresh"] is True
+      and js("rfoff", "meta.json")["options"]["ls_refresh"] is False
+      and "refresh" not in "".join(x["event"] for x in off) and int(off[r]["backtracks"]) >= 3)
+sys.exit(0 if ok else 1)
+PY
+# where it cannot apply (L-BFGS, exact methods), meta.json says it is off
+"$ED" fit "$T/c4" --method type2-exact --iters 1 -o "$T/rfx" -q
+ok python3 -c "import json,sys; sys.exit(json.load(open('$T/rfx/meta.json'))['options']['ls_refresh'] is not False)"
+
 # gradient descent and L-BFGS reach the same k on an exact, regularized problem
 "$ED" generate cube --res 3 -o "$T/c3" -q
 python3 - "$T/c3/problem.json" <<'PY'
@@ -154,6 +205,7 @@ ok refuse --method type1-exact --iters 0
 ok refuse --method type1-exact --frobnicate
 ok refuse --method type1-exact --eta 2
 ok refuse --method type1-exact --dual-step maybe
+ok refuse --method type2-inexact --ls-refresh maybe
 ok refuse --method type1-exact --forward magic
 ok refuse --method type2-inexact --lbfgs --lbfgs-max-dk -0.1
 ok refuse --method type1-exact --time-limit 0

@@ -1,6 +1,7 @@
 /* Algorithm 1: gradient descent with backtracking, the loose inexact Armijo
  * condition (eq. 12), the watchdog with long-range backtracking, the dual
- * step length, warm starts and tau3 continuation (paper section 5). */
+ * step length, warm starts and tau3 continuation (paper section 5); and
+ * edbench's objective refresh of a stale inexact objective (below). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -27,6 +28,14 @@ static double predicted_decrease(int nt, const double *k, const double *kt, cons
         s += g[t] * (k[t] - kt[t]);
     return s;
 }
+
+/* the line search's trial after which a step of 0 is tried (stale C) */
+#define LS_STALE_CHECK 2
+/* refreshes in a row before a line search may fail (and backtrack) */
+#define LS_REFRESH_MAX 3
+/* a step of 0 counts as failing only this far (relative to C) above the
+ * bound, so that rounding in an accurate C starts no refresh */
+#define LS_STALE_MARGIN 1e-6
 
 int fit_gd(ed_fit_run *R)
 {
@@ -64,6 +73,8 @@ int fit_gd(ed_fit_run *R)
     fs_checkpoint_save(&ck, fs);
     double misfit_ck = R->misfit_exact0, s_ck = s;
     int it_ck = 0, rc = 0;
+    int refreshes = 0; /* refreshes since the last accepted step */
+    int moved = 0;     /* steps accepted since the checkpoint */
 
     for (int it = 1; it <= o->iters; it++) {
         fs->fwd_s = fs->adj_s = 0;
@@ -76,16 +87,17 @@ int fit_gd(ed_fit_run *R)
         gn = sqrt(gn);
         double resid = fs_residual_norm(fs);
         s = fmin(s * o->step_growth, s_cap);
-        int bt = 0, accepted = 0, saw_nan = 0;
+        double s_start = s;
+        int bt = 0, accepted = 0, saw_nan = 0, stale = 0;
         double Ct = NAN;
+        /* eq. 12 (gamma = 0 gives eq. 10/11); the loosening never allows a
+         * rise of more than 10% of the objective in one step */
+        double loose = fmin(gamma * gn * resid, 0.1 * C);
         for (; bt <= o->max_backtracks; bt++) {
             take_step(nt, k, g, s, s * ratio, floor_k, kt);
             if (fs_forward_trial(fs, kt, &Ct, err))
                 goto fail;
             double dec = predicted_decrease(nt, k, kt, g);
-            /* eq. 12 (gamma = 0 gives eq. 10/11); the loosening never allows a
-             * rise of more than 10% of the objective in one step */
-            double loose = fmin(gamma * gn * resid, 0.1 * C);
             if (isfinite(Ct) && Ct < C - o->armijo * dec + loose) {
                 accepted = 1;
                 break;
@@ -95,11 +107,49 @@ int fit_gd(ed_fit_run *R)
                 saw_nan = 1;
             }
             s *= o->beta;
+            if (bt == LS_STALE_CHECK && !saw_nan && !o->exact && o->ls_refresh &&
+                refreshes < LS_REFRESH_MAX) {
+                /* Is C itself too low? The trials continue the forward from
+                 * the accepted state; if that state had not converged after
+                 * the last step's A iterations, every trial ends higher than
+                 * C, whatever its step. A step of 0 tells: if it fails eq. 12
+                 * too, no step can pass, and halving further only costs
+                 * trials. Then take its state and objective at this same k
+                 * (an "objective refresh"), instead of failing the line
+                 * search, whose long-range backtrack would double A and B
+                 * for the rest of the run. The watchdog still checks the
+                 * exact objective every P iterations. At most LS_REFRESH_MAX
+                 * times in a row: a state that far from converged may need
+                 * more than one. (edbench's addition to Algorithm 1.) */
+                if (fs_forward_trial(fs, k, &Ct, err))
+                    goto fail;
+                if (!isfinite(Ct)) {
+                    /* the accepted state itself fails at k: backtrack */
+                    R->res->nan_events++;
+                    saw_nan = 1;
+                    break;
+                }
+                if (Ct >= C + loose + LS_STALE_MARGIN * fabs(C)) {
+                    stale = 1;
+                    break;
+                }
+            }
         }
-        int backtrack = 0;
-        if (accepted) {
+        int backtrack = 0, check_now = 0;
+        /* the row's step and halvings: a refresh row gives the step that its
+         * line search started from and the 3 halvings before the step of 0 */
+        double row_s = stale ? s_start : s;
+        int row_bt = stale ? bt + 1 : bt;
+        if (accepted || stale) {
+            /* a refresh keeps k and takes the step-0 trial's state */
             fs_accept(fs);
-            memcpy(k, kt, sizeof(double) * (size_t)nt);
+            if (accepted) {
+                refreshes = 0;
+                moved++;
+                memcpy(k, kt, sizeof(double) * (size_t)nt);
+            } else {
+                refreshes++;
+            }
             int gr = fs_gradient(fs, k, g, err);
             if (gr < 0)
                 goto fail;
@@ -107,6 +157,14 @@ int fit_gd(ed_fit_run *R)
                 R->res->nan_events++;
                 backtrack = 1;
                 snprintf(event, sizeof event, "nan-adjoint");
+            } else if (stale) {
+                R->res->ls_refreshes++;
+                size_t l = strlen(event); /* after a tau3 change's tag */
+                snprintf(event + l, sizeof event - l, "%sobjective-refresh", l ? ";" : "");
+                s = s_start / o->step_growth; /* the next iteration starts from s_start */
+                /* above the checkpoint's exact objective: ask the watchdog now
+                 * whether the iterations since then have gained anything */
+                check_now = moved > 0 && Ct >= misfit_ck + fit_reg(R, k_ck);
             }
         } else {
             backtrack = 1;
@@ -123,24 +181,26 @@ int fit_gd(ed_fit_run *R)
             break;
         }
         double obj_exact = NAN;
-        if (!o->exact && !backtrack && (it - it_ck) >= o->P) {
-            /* watchdog: exact objective every P iterations */
+        if (!o->exact && !backtrack && moved > 0 && ((it - it_ck) >= o->P || check_now)) {
+            /* watchdog: exact objective every P iterations (or now, above) */
             double m;
             if (fs_exact_objective(fs, k, &obj_exact, &m, err))
                 goto fail;
             double C_ck = misfit_ck + fit_reg(R, k_ck);
             if (obj_exact < C_ck) {
                 R->res->watchdog_passes++;
-                snprintf(event, sizeof event, "watchdog-pass");
+                snprintf(event, sizeof event, "%swatchdog-pass", stale ? "objective-refresh;" : "");
                 fs_checkpoint_save(&ck, fs);
                 memcpy(k_ck, k, sizeof(double) * (size_t)nt);
                 misfit_ck = m;
                 fit_mark_verified(R, k, m);
                 s_ck = s;
                 it_ck = it;
+                moved = 0;
             } else {
                 backtrack = 1;
-                snprintf(event, sizeof event, "watchdog-backtrack");
+                snprintf(event, sizeof event, "%swatchdog-backtrack",
+                         stale ? "objective-refresh;" : "");
             }
         }
         if (backtrack && !o->exact) {
@@ -157,6 +217,8 @@ int fit_gd(ed_fit_run *R)
             s_ck *= o->beta;
             s = s_ck;
             s_cap = s_ck;
+            refreshes = 0;
+            moved = 0;
             it_ck = it;
             if (strstr(event, "watchdog") == NULL) {
                 const char *why = strcmp(event, "nan-adjoint") == 0 ? "nan-adjoint"
@@ -170,7 +232,9 @@ int fit_gd(ed_fit_run *R)
         if (o->exact)
             obj_exact = backtrack ? NAN : fs_objective(fs, k);
         double C_now = fs_objective(fs, k);
-        if (fit_emit_row(R, it, C_now, obj_exact, g, s, s * ratio, bt, event)) {
+        if (backtrack)
+            row_s = s; /* the redo's step */
+        if (fit_emit_row(R, it, C_now, obj_exact, g, row_s, row_s * ratio, row_bt, event)) {
             R->res->iters = it;
             snprintf(R->res->stop_reason, sizeof R->res->stop_reason, "stopped by the caller");
             break;
