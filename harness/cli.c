@@ -59,6 +59,17 @@ int ed_arg_str(ed_args *a, const char *name, const char **val)
     return 1;
 }
 
+int ed_arg_onoff(ed_args *a, const char *name, int *val)
+{
+    const char *v;
+    if (!ed_arg_str(a, name, &v))
+        return 0;
+    if (strcmp(v, "on") != 0 && strcmp(v, "off") != 0)
+        ed_die("%s: %s expects on or off, got '%s'", a->cmd, name, v);
+    *val = strcmp(v, "on") == 0;
+    return 1;
+}
+
 int ed_arg_double(ed_args *a, const char *name, double *val, double minv, double maxv)
 {
     const char *s;

@@ -19,6 +19,9 @@ int ed_arg_str(ed_args *a, const char *name, const char **val);
 int ed_arg_int(ed_args *a, const char *name, int *val, int minv, int maxv);
 int ed_arg_double(ed_args *a, const char *name, double *val, double minv, double maxv);
 int ed_arg_ulong(ed_args *a, const char *name, unsigned long *val);
+/* If argv[i] is name, takes the next argument, "on" or "off", as *val = 1
+ * or 0 and returns 1; exits with an error on any other value. */
+int ed_arg_onoff(ed_args *a, const char *name, int *val);
 /* If argv[i] is name, sets *flag = 1 and returns 1 (advances). */
 int ed_arg_set(ed_args *a, const char *name, int *flag);
 /* Takes argv[i] as the positional argument when it is not an option and

@@ -96,7 +96,8 @@ int cmd_fit(int argc, char **argv)
 {
     ed_args a = {argc, argv, 1, "fit"};
     const char *dir = NULL, *out = NULL, *mname = NULL, *fwd = NULL, *adj = NULL, *upd = NULL;
-    const char *eta = NULL, *dual = NULL, *refresh = NULL, *gamma = NULL, *kfile = NULL;
+    const char *eta = NULL, *gamma = NULL, *kfile = NULL;
+    int dual_step = -1, ls_refresh = -1; /* -1: the method's default */
     int lbfgs = 0, force = 0;
     const char *device = NULL, *precision = NULL, *exact_solver = NULL;
     int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1, lbfgs_ls = -1;
@@ -118,8 +119,8 @@ int cmd_fit(int argc, char **argv)
             ed_arg_str(&a, "--forward", &fwd) || ed_arg_str(&a, "--adjoint", &adj) ||
             ed_arg_str(&a, "--update", &upd) || ed_arg_int(&a, "--A", &A, 1, 1 << 20) ||
             ed_arg_int(&a, "--B", &B, 1, 1 << 20) || ed_arg_int(&a, "--P", &P, 1, 1 << 20) ||
-            ed_arg_str(&a, "--eta", &eta) || ed_arg_str(&a, "--dual-step", &dual) ||
-            ed_arg_str(&a, "--ls-refresh", &refresh) ||
+            ed_arg_str(&a, "--eta", &eta) || ed_arg_onoff(&a, "--dual-step", &dual_step) ||
+            ed_arg_onoff(&a, "--ls-refresh", &ls_refresh) ||
             ed_arg_double(&a, "--dual-ratio", &dual_ratio, 1, 100) ||
             ed_arg_str(&a, "--gamma", &gamma) || ed_arg_int(&a, "--iters", &iters, 0, 100000000) ||
             ed_arg_double(&a, "--time-limit", &time_limit, 0, 1e9) ||
@@ -225,22 +226,10 @@ int cmd_fit(int argc, char **argv)
             o.eta = v;
         }
     }
-    if (dual) {
-        if (strcmp(dual, "on") == 0)
-            o.dual_step = 1;
-        else if (strcmp(dual, "off") == 0)
-            o.dual_step = 0;
-        else
-            ed_die("fit: --dual-step expects on or off, got '%s'", dual);
-    }
-    if (refresh) {
-        if (strcmp(refresh, "on") == 0)
-            o.ls_refresh = 1;
-        else if (strcmp(refresh, "off") == 0)
-            o.ls_refresh = 0;
-        else
-            ed_die("fit: --ls-refresh expects on or off, got '%s'", refresh);
-    }
+    if (dual_step >= 0)
+        o.dual_step = dual_step;
+    if (ls_refresh >= 0)
+        o.ls_refresh = ls_refresh;
     if (dual_ratio > 0)
         o.dual_ratio = dual_ratio;
     if (gamma) {

@@ -248,7 +248,6 @@ int cmd_loop(int argc, char **argv)
     loop_cfg c = {.dataset = argv[1], .alpha = 1e-3, .explain = 0.5, .sigma = -1};
     const char *out = NULL;
     int max_effects = 3, force = 0, confirm = 3, screen = 1;
-    const char *screen_arg = NULL;
     double heldout = 0.2;
     unsigned long seed = 1;
     c.fwd = malloc(sizeof(char *) * (size_t)(argc + 1));
@@ -269,7 +268,7 @@ int cmd_loop(int argc, char **argv)
             continue;
         if (ed_arg_set(&a, "--force", &force))
             continue;
-        if (ed_arg_str(&a, "--screen", &screen_arg))
+        if (ed_arg_onoff(&a, "--screen", &screen))
             continue;
         if (strcmp(argv[a.i], "--with-effect") == 0 || strcmp(argv[a.i], "-o") == 0)
             ed_die("loop: %s is chosen by the loop itself", argv[a.i]);
@@ -278,11 +277,6 @@ int cmd_loop(int argc, char **argv)
             a.i--;
         }
         c.fwd[c.nfwd++] = argv[a.i++];
-    }
-    if (screen_arg) {
-        if (strcmp(screen_arg, "on") && strcmp(screen_arg, "off"))
-            ed_die("loop: --screen expects on or off, got '%s'", screen_arg);
-        screen = strcmp(screen_arg, "on") == 0;
     }
     if (!c.method)
         ed_die("loop: --method M is required (see 'edbench fit --help')");

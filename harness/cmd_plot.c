@@ -664,7 +664,8 @@ static int gnuplot_usable(const char *gp)
 int cmd_plot(int argc, char **argv)
 {
     ed_args a = {argc, argv, 1, "plot"};
-    const char *out = NULL, *title = NULL, *xs = NULL, *logs = NULL;
+    const char *out = NULL, *title = NULL, *xs = NULL;
+    int logy = -1; /* -1: the default */
     const char **dirs = calloc((size_t)argc + 1, sizeof *dirs);
     int ndirs = 0;
     if (!dirs)
@@ -676,7 +677,7 @@ int cmd_plot(int argc, char **argv)
             return 0;
         }
         if (ed_arg_common(&a) || ed_arg_str(&a, "-o", &out) || ed_arg_str(&a, "--title", &title) ||
-            ed_arg_str(&a, "--x", &xs) || ed_arg_str(&a, "--log", &logs))
+            ed_arg_str(&a, "--x", &xs) || ed_arg_onoff(&a, "--log", &logy))
             continue;
         if (argv[a.i][0] != '-' && argv[a.i][0]) {
             dirs[ndirs++] = argv[a.i++];
@@ -702,14 +703,8 @@ int cmd_plot(int argc, char **argv)
         else
             ed_die("plot: --x expects time, iter or both, got '%s'", xs);
     }
-    if (logs) {
-        if (strcmp(logs, "on") == 0)
-            cfg.logy = 1;
-        else if (strcmp(logs, "off") == 0)
-            cfg.logy = 0;
-        else
-            ed_die("plot: --log expects on or off, got '%s'", logs);
-    }
+    if (logy >= 0)
+        cfg.logy = logy;
 
     /* FILE: directory, basename, extension */
     char outname[1024], outdir[PATHMAX], stem[1024];

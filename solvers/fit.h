@@ -59,6 +59,9 @@ typedef struct {
 } ed_fit_opts;
 
 ed_fit_opts ed_fit_defaults(const ed_method *m);
+/* Whether these options run the objective refresh (fit_gd.c): gradient
+ * descent of an inexact method with ls_refresh on. */
+int ed_fit_ls_refresh(const ed_fit_opts *o);
 /* The L-BFGS line search's evaluation cap that these options give. */
 int ed_fit_lbfgs_linesearch(const ed_fit_opts *o);
 /* The L-BFGS trial step cap (a fraction of max|k|, 0: none) they give. */

@@ -37,6 +37,11 @@ static double predicted_decrease(int nt, const double *k, const double *kt, cons
  * bound, so that rounding in an accurate C starts no refresh */
 #define LS_STALE_MARGIN 1e-6
 
+int ed_fit_ls_refresh(const ed_fit_opts *o)
+{
+    return o->ls_refresh && o->update == ED_UPD_GD && !o->exact;
+}
+
 int fit_gd(ed_fit_run *R)
 {
     ed_fit_state *fs = &R->fs;
@@ -89,6 +94,7 @@ int fit_gd(ed_fit_run *R)
         s = fmin(s * o->step_growth, s_cap);
         double s_start = s;
         int bt = 0, accepted = 0, saw_nan = 0, stale = 0;
+        int may_refresh = ed_fit_ls_refresh(o) && refreshes < LS_REFRESH_MAX;
         double Ct = NAN;
         /* eq. 12 (gamma = 0 gives eq. 10/11); the loosening never allows a
          * rise of more than 10% of the objective in one step */
@@ -107,8 +113,7 @@ int fit_gd(ed_fit_run *R)
                 saw_nan = 1;
             }
             s *= o->beta;
-            if (bt == LS_STALE_CHECK && !saw_nan && !o->exact && o->ls_refresh &&
-                refreshes < LS_REFRESH_MAX) {
+            if (bt == LS_STALE_CHECK && may_refresh && !saw_nan) {
                 /* Is C itself too low? The trials continue the forward from
                  * the accepted state; if that state had not converged after
                  * the last step's A iterations, every trial ends higher than
@@ -136,10 +141,6 @@ int fit_gd(ed_fit_run *R)
             }
         }
         int backtrack = 0, check_now = 0;
-        /* the row's step and halvings: a refresh row gives the step that its
-         * line search started from and the 3 halvings before the step of 0 */
-        double row_s = stale ? s_start : s;
-        int row_bt = stale ? bt + 1 : bt;
         if (accepted || stale) {
             /* a refresh keeps k and takes the step-0 trial's state */
             fs_accept(fs);
@@ -183,13 +184,14 @@ int fit_gd(ed_fit_run *R)
         double obj_exact = NAN;
         if (!o->exact && !backtrack && moved > 0 && ((it - it_ck) >= o->P || check_now)) {
             /* watchdog: exact objective every P iterations (or now, above) */
+            const char *tag = stale ? "objective-refresh;" : "";
             double m;
             if (fs_exact_objective(fs, k, &obj_exact, &m, err))
                 goto fail;
             double C_ck = misfit_ck + fit_reg(R, k_ck);
             if (obj_exact < C_ck) {
                 R->res->watchdog_passes++;
-                snprintf(event, sizeof event, "%swatchdog-pass", stale ? "objective-refresh;" : "");
+                snprintf(event, sizeof event, "%swatchdog-pass", tag);
                 fs_checkpoint_save(&ck, fs);
                 memcpy(k_ck, k, sizeof(double) * (size_t)nt);
                 misfit_ck = m;
@@ -199,8 +201,7 @@ int fit_gd(ed_fit_run *R)
                 moved = 0;
             } else {
                 backtrack = 1;
-                snprintf(event, sizeof event, "%swatchdog-backtrack",
-                         stale ? "objective-refresh;" : "");
+                snprintf(event, sizeof event, "%swatchdog-backtrack", tag);
             }
         }
         if (backtrack && !o->exact) {
@@ -232,8 +233,10 @@ int fit_gd(ed_fit_run *R)
         if (o->exact)
             obj_exact = backtrack ? NAN : fs_objective(fs, k);
         double C_now = fs_objective(fs, k);
-        if (backtrack)
-            row_s = s; /* the redo's step */
+        /* a refresh row gives the step that its line search started from and
+         * the 3 halvings before the step of 0; a backtrack row the redo's step */
+        double row_s = stale && !backtrack ? s_start : s;
+        int row_bt = stale ? bt + 1 : bt;
         if (fit_emit_row(R, it, C_now, obj_exact, g, row_s, row_s * ratio, row_bt, event)) {
             R->res->iters = it;
             snprintf(R->res->stop_reason, sizeof R->res->stop_reason, "stopped by the caller");
