@@ -38,7 +38,7 @@ bench: build
 bench-gpu: build
 	bash scripts/bench_gpu.sh $(BUILD)/edbench
 
-# Descent variants (exact/inexact twins, eta, dual step, gamma, refresh), one thread,
+# Descent variants (exact/inexact twins, eta, dual step, gamma, refresh, regrow), one thread,
 # BENCH_VARIANTS_TIME seconds per fit (default 60), into results/bench-variants/
 # (BENCH_VARIANTS_GROUPS, BENCH_VARIANTS_JOBS: see scripts/bench_variants.sh).
 bench-variants: build

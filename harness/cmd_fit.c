@@ -44,6 +44,8 @@ static void help(void)
         "  --ls-refresh on|off inexact gradient descent: when 3 trials fail and a step of\n"
         "                      0 fails too (the objective at k was too low), take that\n"
         "                      forward at k as the new state and retry (default on)\n"
+        "  --cap-regrow on|off inexact gradient descent: each watchdog pass doubles the\n"
+        "                      step cap that a long-range backtrack left (default on)\n"
         "  --gamma G|auto      looseness of the inexact Armijo condition, eq. 12 (default auto)\n"
         "  --iters N           outer iteration budget (default 200; unlimited when only\n"
         "                      --time-limit is given)\n"
@@ -97,7 +99,7 @@ int cmd_fit(int argc, char **argv)
     ed_args a = {argc, argv, 1, "fit"};
     const char *dir = NULL, *out = NULL, *mname = NULL, *fwd = NULL, *adj = NULL, *upd = NULL;
     const char *eta = NULL, *gamma = NULL, *kfile = NULL;
-    int dual_step = -1, ls_refresh = -1; /* -1: the method's default */
+    int dual_step = -1, ls_refresh = -1, cap_regrow = -1; /* -1: the method's default */
     int lbfgs = 0, force = 0;
     const char *device = NULL, *precision = NULL, *exact_solver = NULL;
     int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1, lbfgs_ls = -1;
@@ -121,6 +123,7 @@ int cmd_fit(int argc, char **argv)
             ed_arg_int(&a, "--B", &B, 1, 1 << 20) || ed_arg_int(&a, "--P", &P, 1, 1 << 20) ||
             ed_arg_str(&a, "--eta", &eta) || ed_arg_onoff(&a, "--dual-step", &dual_step) ||
             ed_arg_onoff(&a, "--ls-refresh", &ls_refresh) ||
+            ed_arg_onoff(&a, "--cap-regrow", &cap_regrow) ||
             ed_arg_double(&a, "--dual-ratio", &dual_ratio, 1, 100) ||
             ed_arg_str(&a, "--gamma", &gamma) || ed_arg_int(&a, "--iters", &iters, 0, 100000000) ||
             ed_arg_double(&a, "--time-limit", &time_limit, 0, 1e9) ||
@@ -230,6 +233,8 @@ int cmd_fit(int argc, char **argv)
         o.dual_step = dual_step;
     if (ls_refresh >= 0)
         o.ls_refresh = ls_refresh;
+    if (cap_regrow >= 0)
+        o.cap_regrow = cap_regrow;
     if (dual_ratio > 0)
         o.dual_ratio = dual_ratio;
     if (gamma) {

@@ -240,6 +240,7 @@ int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method
     json_object_set_new(op, "dual_step", json_boolean(o->dual_step));
     json_object_set_new(op, "dual_ratio", json_real(o->dual_ratio));
     json_object_set_new(op, "ls_refresh", json_boolean(ed_fit_ls_refresh(o)));
+    json_object_set_new(op, "cap_regrow", json_boolean(ed_fit_cap_regrow(o)));
     json_object_set_new(op, "gamma", o->gamma_auto ? json_string("auto") : json_real(o->gamma));
     json_object_set_new(op, "armijo", json_real(o->armijo));
     json_object_set_new(op, "beta", json_real(o->beta));

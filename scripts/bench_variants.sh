@@ -11,8 +11,9 @@
 #   dual   type2-inexact with --dual-step off, on (ratio 1.5) and --dual-ratio 3
 #   gamma  type2-inexact with --gamma auto and 0 (the strict Armijo condition)
 #   refresh  type2-inexact with --ls-refresh on and off
+#   regrow  type2-inexact with --cap-regrow on and off
 # type2-inexact with its defaults (eta opt, dual step on with ratio 1.5, gamma
-# auto, objective refresh on) is run once and appears in every group.
+# auto, objective refresh and cap regrow on) is run once and appears in every group.
 #
 # Environment:
 #   BENCH_VARIANTS_TIME  seconds per fit (default 60)
@@ -94,6 +95,7 @@ RUNS=(
     "type2-inexact-dual-ratio3|--method type2-inexact --dual-ratio 3"
     "type2-inexact-gamma0|--method type2-inexact --gamma 0"
     "type2-inexact-refresh-off|--method type2-inexact --ls-refresh off"
+    "type2-inexact-regrow-off|--method type2-inexact --cap-regrow off"
 )
 # group | label=run folder ...
 GROUPS_=(
@@ -103,6 +105,7 @@ GROUPS_=(
     "dual|dual-off=type2-inexact-dual-off dual-on-ratio1.5=type2-inexact dual-on-ratio3=type2-inexact-dual-ratio3"
     "gamma|gamma-auto=type2-inexact gamma-0=type2-inexact-gamma0"
     "refresh|refresh-on=type2-inexact refresh-off=type2-inexact-refresh-off"
+    "regrow|regrow-on=type2-inexact regrow-off=type2-inexact-regrow-off"
 )
 # the selected groups, and the runs that they show (in the order of RUNS)
 JOBS=${BENCH_VARIANTS_JOBS:-1}
@@ -117,7 +120,7 @@ if [ -n "${BENCH_VARIANTS_GROUPS:-}" ]; then
                 found=1
             fi
         done
-        [ $found = 1 ] || die "BENCH_VARIANTS_GROUPS: unknown group '$want' (pairs, lbfgs, eta, dual, gamma, refresh)"
+        [ $found = 1 ] || die "BENCH_VARIANTS_GROUPS: unknown group '$want' (pairs, lbfgs, eta, dual, gamma, refresh, regrow)"
     done
     GROUPS_=("${sel[@]}")
 fi
@@ -342,7 +345,7 @@ md.append("- reduction: obj_exact_initial / obj_exact_final from summary.json; t
 md.append("- events: counts of the `event` column of iterations.csv (start, end and tau3 "
           "changes left out; restored-checkpoint: the fit returned the last verified point).")
 md.append("- type2-inexact with its defaults (eta opt, dual step on with ratio 1.5, gamma auto, "
-          "--ls-refresh on) is "
+          "--ls-refresh on, --cap-regrow on) is "
           "one run, shown in every group.")
 md.append("")
 md.append("Stop reasons: " + "; ".join("%s: %s (%s s)" % (t["run"], t["stop"], t["time_s"])

@@ -38,6 +38,7 @@ ed_fit_opts ed_fit_defaults(const ed_method *m)
     o.step_growth = 1.25;
     o.max_backtracks = 20;
     o.ls_refresh = 1;
+    o.cap_regrow = 1;
     o.iters = 200;
     o.newton_tol = 1e-10;
     o.cheb_tol = 1e-7;

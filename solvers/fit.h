@@ -33,6 +33,8 @@ typedef struct {
     int ls_refresh;    /* inexact gradient descent: when a step of 0 also fails eq. 12
                           after 3 failed trials, take that forward at k as the new
                           state (the objective refresh of fit_gd.c) */
+    int cap_regrow;    /* inexact gradient descent: each watchdog pass doubles the step
+                          cap that a long-range backtrack left (fit_gd.c) */
     int iters;         /* outer iteration budget */
     double time_limit; /* seconds, 0: none */
     double target;     /* stop when the exact objective is <= target (0: off) */
@@ -62,6 +64,9 @@ ed_fit_opts ed_fit_defaults(const ed_method *m);
 /* Whether these options run the objective refresh (fit_gd.c): gradient
  * descent of an inexact method with ls_refresh on. */
 int ed_fit_ls_refresh(const ed_fit_opts *o);
+/* Whether the step-cap regrow (fit_gd.c) is in effect: gradient descent of an
+ * inexact method with cap_regrow on. */
+int ed_fit_cap_regrow(const ed_fit_opts *o);
 /* The L-BFGS line search's evaluation cap that these options give. */
 int ed_fit_lbfgs_linesearch(const ed_fit_opts *o);
 /* The L-BFGS trial step cap (a fraction of max|k|, 0: none) they give. */

@@ -147,9 +147,61 @@ ok = (len(before) == r and len(after) == r + 1 and int(a["iter"]) == r
       and "refresh" not in "".join(x["event"] for x in off) and int(off[r]["backtracks"]) >= 3)
 sys.exit(0 if ok else 1)
 PY
+# step-cap regrow (fit_gd.c, default on): each long-range backtrack caps
+# the step at its redo's step. Off, no later step exceeds the cap of the
+# latest backtrack; on, each watchdog pass doubles it, so the runs agree up
+# to the first pass after the first backtrack, and j passes after a
+# backtrack the step may reach, never pass, its cap times 2^j.
+"$ED" fit "$T/c4" --method type2-inexact --A 2 --B 2 --P 4 --iters 48 --threads 1 -q -o "$T/cgon"
+ok test $? -eq 0
+"$ED" fit "$T/c4" --method type2-inexact --A 2 --B 2 --P 4 --iters 48 --threads 1 -q \
+    --cap-regrow off -o "$T/cgoff"
+ok test $? -eq 0
+ok python3 - "$T" <<'PY'
+import csv, json, sys
+t = sys.argv[1]
+rd = lambda d: list(csv.DictReader(open(t + "/" + d + "/iterations.csv")))
+on, off = rd("cgon"), rd("cgoff")
+tol = 1 + 1e-5  # steps are written to 7 digits
+
+
+def capped(rows, regrow):
+    """(every step after a backtrack within that backtrack's step times
+    2^(passes since) with the regrow, times 1 without; some step above it;
+    the passes after backtracks)"""
+    cap, passes, within, grew, npass = None, 0, True, False, 0
+    for x in rows:
+        s = float(x["step"])
+        if "backtrack" in x["event"]:
+            cap, passes = s, 0
+        elif cap is not None:
+            within &= s <= cap * (2 ** passes if regrow else 1) * tol
+            grew |= s > cap * tol
+        if cap is not None and "watchdog-pass" in x["event"]:
+            passes += 1
+            npass += 1
+    return within, grew, npass
+
+
+first_bt = next(i for i, x in enumerate(off) if "backtrack" in x["event"])
+first_pass = next(i for i in range(first_bt, len(off)) if "watchdog-pass" in off[i]["event"])
+same = all(p["obj_inexact"] == q["obj_inexact"] for p, q in zip(on[:first_pass + 1], off))
+on_within, on_grew, on_passes = capped(on, True)
+off_within, off_grew, _ = capped(off, False)
+meta = lambda d: json.load(open(t + "/" + d + "/meta.json"))["options"]["cap_regrow"]
+print("cap regrow: first backtrack at row %d, runs agree to row %d; on: %d passes after it, "
+      "largest step %.4g; off: largest step after it %.4g"
+      % (first_bt, first_pass, on_passes, max(float(x["step"]) for x in on[first_bt:]),
+         max(float(x["step"]) for x in off[first_bt:])))
+sys.exit(0 if same and on_within and on_grew and on_passes >= 2 and off_within
+         and not off_grew and meta("cgon") is True and meta("cgoff") is False else 1)
+PY
 # where it cannot apply (L-BFGS, exact methods), meta.json says it is off
 "$ED" fit "$T/c4" --method type2-exact --iters 1 -o "$T/rfx" -q
 ok python3 -c "import json,sys; sys.exit(json.load(open('$T/rfx/meta.json'))['options']['ls_refresh'] is not False)"
+for r in rfx type2-inexact-lbfgs; do
+    ok python3 -c "import json,sys; sys.exit(json.load(open('$T/$r/meta.json'))['options']['cap_regrow'] is not False)"
+done
 
 # gradient descent and L-BFGS reach the same k on an exact, regularized problem
 "$ED" generate cube --res 3 -o "$T/c3" -q
@@ -206,6 +258,7 @@ ok refuse --method type1-exact --frobnicate
 ok refuse --method type1-exact --eta 2
 ok refuse --method type1-exact --dual-step maybe
 ok refuse --method type2-inexact --ls-refresh maybe
+ok refuse --method type2-inexact --cap-regrow 2
 ok refuse --method type1-exact --forward magic
 ok refuse --method type2-inexact --lbfgs --lbfgs-max-dk -0.1
 ok refuse --method type1-exact --time-limit 0

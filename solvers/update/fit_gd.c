@@ -42,6 +42,11 @@ int ed_fit_ls_refresh(const ed_fit_opts *o)
     return o->ls_refresh && o->update == ED_UPD_GD && !o->exact;
 }
 
+int ed_fit_cap_regrow(const ed_fit_opts *o)
+{
+    return o->cap_regrow && o->update == ED_UPD_GD && !o->exact;
+}
+
 int fit_gd(ed_fit_run *R)
 {
     ed_fit_state *fs = &R->fs;
@@ -199,6 +204,16 @@ int fit_gd(ed_fit_run *R)
                 s_ck = s;
                 it_ck = it;
                 moved = 0;
+                if (ed_fit_cap_regrow(o) && isfinite(s_cap)) {
+                    /* the cap that a long-range backtrack left guarded the
+                     * redo; once the exact objective has verified progress
+                     * (every P iterations, or sooner after a refresh), let
+                     * the step grow again, by 1/beta per pass. A step that
+                     * proves too long backtracks and is capped again, with
+                     * A and B doubled. (edbench's addition: without it the
+                     * cap stays where the backtrack put it.) */
+                    s_cap /= o->beta;
+                }
             } else {
                 backtrack = 1;
                 snprintf(event, sizeof event, "%swatchdog-backtrack", tag);
