@@ -198,9 +198,8 @@ sys.exit(0 if same and on_within and on_grew and on_passes >= 2 and off_within
 PY
 # where it cannot apply (L-BFGS, exact methods), meta.json says it is off
 "$ED" fit "$T/c4" --method type2-exact --iters 1 -o "$T/rfx" -q
-ok python3 -c "import json,sys; sys.exit(json.load(open('$T/rfx/meta.json'))['options']['ls_refresh'] is not False)"
 for r in rfx type2-inexact-lbfgs; do
-    ok python3 -c "import json,sys; sys.exit(json.load(open('$T/$r/meta.json'))['options']['cap_regrow'] is not False)"
+    ok python3 -c "import json,sys; o=json.load(open('$T/$r/meta.json'))['options']; sys.exit(o['ls_refresh'] is not False or o['cap_regrow'] is not False)"
 done
 
 # gradient descent and L-BFGS reach the same k on an exact, regularized problem

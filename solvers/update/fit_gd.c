@@ -1,7 +1,8 @@
 /* Algorithm 1: gradient descent with backtracking, the loose inexact Armijo
  * condition (eq. 12), the watchdog with long-range backtracking, the dual
  * step length, warm starts and tau3 continuation (paper section 5); and
- * edbench's objective refresh of a stale inexact objective (below). */
+ * edbench's objective refresh of a stale inexact objective and step-cap
+ * regrow after watchdog passes (below). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -37,14 +38,20 @@ static double predicted_decrease(int nt, const double *k, const double *kt, cons
  * bound, so that rounding in an accurate C starts no refresh */
 #define LS_STALE_MARGIN 1e-6
 
+/* edbench's additions to Algorithm 1 apply to inexact gradient descent only */
+static int inexact_gd(const ed_fit_opts *o)
+{
+    return o->update == ED_UPD_GD && !o->exact;
+}
+
 int ed_fit_ls_refresh(const ed_fit_opts *o)
 {
-    return o->ls_refresh && o->update == ED_UPD_GD && !o->exact;
+    return o->ls_refresh && inexact_gd(o);
 }
 
 int ed_fit_cap_regrow(const ed_fit_opts *o)
 {
-    return o->cap_regrow && o->update == ED_UPD_GD && !o->exact;
+    return o->cap_regrow && inexact_gd(o);
 }
 
 int fit_gd(ed_fit_run *R)
