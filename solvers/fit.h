@@ -49,11 +49,13 @@ typedef struct {
     double tau3_start;   /* tau3 continuation: start at tau3 * tau3_start ... */
     int tau3_every;      /* ... and divide by 10 every tau3_every iterations */
     int lbfgs_m;
-    int lbfgs_linesearch; /* evaluations per L-BFGS line search; 0: by method
-                             (ed_fit_lbfgs_linesearch) */
-    double lbfgs_max_dk;  /* L-BFGS trial points change no k by more than this
-                             times max|k|; 0: no cap, < 0: by method
-                             (ed_fit_lbfgs_max_dk) */
+    int lbfgs_linesearch;    /* evaluations per L-BFGS line search; 0: by method
+                                (ed_fit_lbfgs_linesearch) */
+    double lbfgs_max_dk;     /* L-BFGS trial points change no k by more than this
+                                times max|k|; 0: no cap, < 0: by method
+                                (ed_fit_lbfgs_max_dk) */
+    int lbfgs_lazy_gradient; /* L-BFGS: no adjoint at a trial that its line search's
+                                Armijo test rejects (fit_lbfgs.c, armijo_rejects) */
     unsigned long seed;
     int device_gpu;  /* Chebyshev inner solves on the GPU (solvers/cuda/gpu.h) */
     int gpu_float;   /* GPU states and kernels in float */
@@ -96,7 +98,9 @@ typedef struct {
     double obj_exact_initial, obj_exact_final;
     double k_rel_err_initial, k_rel_err_final;
     int watchdog_passes, watchdog_backtracks, lbfgs_restarts, nan_events;
-    int ls_refreshes; /* objective refreshes of gradient descent (fit_gd.c) */
+    int ls_refreshes;             /* objective refreshes of gradient descent (fit_gd.c) */
+    long lbfgs_evaluations;       /* L-BFGS: objective evaluations (trial points) */
+    long lbfgs_gradients_skipped; /* ... of which rejected without a gradient */
     int A_final, B_final;
     double gamma;
     double rho, alpha_jacobi;

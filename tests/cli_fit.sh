@@ -58,6 +58,37 @@ for m in type1-exact type1-inexact type2-inexact; do
     ok test $? -eq 0
     ok check_run "$T/$m-lbfgs" 20
 done
+# the lazy L-BFGS gradient skips the adjoint only where libLBFGS's line search
+# rejects the trial and never reads the gradient: with it off, the same
+# iterates (every column but the timings) and the same k, the same number of
+# evaluations, and no gradient skipped; with it on, some are skipped
+for m in type1-exact type2-inexact; do
+    "$ED" fit "$T/c4" --method $m --lbfgs --lbfgs-lazy-gradient off --iters 30 --P 5 \
+        -o "$T/$m-lbfgs-eager" -q
+    ok test $? -eq 0
+    ok python3 - "$T/$m-lbfgs" "$T/$m-lbfgs-eager" <<'PY'
+import csv, json, sys
+lazy, eager = sys.argv[1], sys.argv[2]
+def rows(d):
+    return [{c: v for c, v in r.items() if c not in ("time_s", "forward_s", "adjoint_s")}
+            for r in csv.DictReader(open(d + "/iterations.csv"))]
+if rows(lazy) != rows(eager):
+    sys.exit("iterates differ")
+if open(lazy + "/k.txt").read() != open(eager + "/k.txt").read():
+    sys.exit("k differs")
+sl, se = (json.load(open(d + "/summary.json")) for d in (lazy, eager))
+ml, me = (json.load(open(d + "/meta.json"))["options"]["lbfgs_lazy_gradient"] for d in (lazy, eager))
+if not (ml is True and me is False):
+    sys.exit("meta.json lbfgs_lazy_gradient %r %r" % (ml, me))
+if sl["lbfgs_evaluations"] != se["lbfgs_evaluations"]:
+    sys.exit("evaluations %d against %d" % (sl["lbfgs_evaluations"], se["lbfgs_evaluations"]))
+if se["lbfgs_gradients_skipped"] != 0 or not sl["lbfgs_gradients_skipped"] > 0:
+    sys.exit("skipped %d (lazy), %d (eager)" % (sl["lbfgs_gradients_skipped"], se["lbfgs_gradients_skipped"]))
+print("%s: %d evaluations, %d gradients skipped, same iterates" % (lazy.split("/")[-1],
+      sl["lbfgs_evaluations"], sl["lbfgs_gradients_skipped"]))
+PY
+done
+
 # the line-search cap by method (10 inexact Chebyshev, 40 otherwise) and by option
 lsc() { python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["options"]["lbfgs_linesearch"])' "$1/meta.json"; }
 ok test "$(lsc "$T/type2-inexact-lbfgs")" = 10
@@ -258,6 +289,7 @@ ok refuse --method type1-exact --eta 2
 ok refuse --method type1-exact --dual-step maybe
 ok refuse --method type2-inexact --ls-refresh maybe
 ok refuse --method type2-inexact --cap-regrow 2
+ok refuse --method type2-inexact --lbfgs --lbfgs-lazy-gradient maybe
 ok refuse --method type1-exact --forward magic
 ok refuse --method type2-inexact --lbfgs --lbfgs-max-dk -0.1
 ok refuse --method type1-exact --time-limit 0

@@ -29,6 +29,12 @@ typedef struct {
     /* libLBFGS works on u = k / scale (see lbfgs_scale); kbuf holds k */
     double scale;
     double *kbuf;
+    /* the point that libLBFGS's line search starts from (see
+     * armijo_rejects): its objective, k and gradient in k; have_acc is 0
+     * until the first evaluation of each lbfgs() call */
+    int have_acc;
+    double f_acc;
+    double *k_acc, *g_acc;
 } lbfgs_ctx;
 
 /* The largest change of k in a step of an inexact Chebyshev forward, as a
@@ -117,6 +123,32 @@ static lbfgsfloatval_t rejected(lbfgsfloatval_t *g, int n)
     return INFINITY;
 }
 
+/* Whether libLBFGS's backtracking line search will reject a trial whose
+ * objective is C: its Armijo test f > f0 + ftol stp g0.d, with stp d = u - u0,
+ * that is g0 . (k - k0) in k. A rejected trial's gradient is never read
+ * (libLBFGS halves the step, or reverts to the start point when it gives
+ * up), so it is not computed: an adjoint solve saved per rejected trial.
+ * The test is decided with a margin, so that a trial that libLBFGS might
+ * accept after its own rounding always gets its gradient. */
+static int armijo_rejects(const lbfgs_ctx *c, const double *k, int n, double C)
+{
+    if (!c->have_acc)
+        return 0; /* the start point of lbfgs(): its gradient is needed */
+    double dg = 0;
+    for (int t = 0; t < n; t++)
+        dg += c->g_acc[t] * (k[t] - c->k_acc[t]);
+    double bound = c->f_acc + c->R->o->armijo * dg;
+    return C > bound + 1e-9 * (fabs(c->f_acc) + fabs(bound));
+}
+
+static void remember_accepted(lbfgs_ctx *c, double f, const double *k, const double *g, int n)
+{
+    c->have_acc = 1;
+    c->f_acc = f;
+    memcpy(c->k_acc, k, sizeof(double) * (size_t)n);
+    memcpy(c->g_acc, g, sizeof(double) * (size_t)n);
+}
+
 static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloatval_t *g,
                                 const int n, const lbfgsfloatval_t step)
 {
@@ -132,6 +164,7 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
         c->budget_done = 1;
         return rejected(g, n);
     }
+    R->res->lbfgs_evaluations++;
     for (int t = 0; t < n; t++)
         k[t] = c->scale * u[t];
     int reject = step_too_long(c, k, n);
@@ -146,12 +179,19 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
         R->res->nan_events++;
         return rejected(g, n);
     }
+    if (R->o->lbfgs_lazy_gradient && armijo_rejects(c, k, n, C)) {
+        R->res->lbfgs_gradients_skipped++;
+        memset(g, 0, sizeof *g * (size_t)n); /* never read */
+        return C;
+    }
     fs_accept(fs);
     int gr = fs_gradient(fs, k, g, &e);
     if (gr != 0) {
         R->res->nan_events++;
         return rejected(g, n);
     }
+    if (!c->have_acc)
+        remember_accepted(c, C, k, g, n);
     for (int t = 0; t < n; t++)
         g[t] *= c->scale; /* dC/du */
     return C;
@@ -201,6 +241,7 @@ static int progress(void *inst, const lbfgsfloatval_t *u, const lbfgsfloatval_t 
         R->k[t] = c->scale * u[t];
         R->g[t] = gu[t] / c->scale;
     }
+    remember_accepted(c, fx, R->k, R->g, n);
     c->it++;
     char event[64] = "";
     /* tau3 continuation changes the objective: restart L-BFGS afterwards */
@@ -259,9 +300,11 @@ int fit_lbfgs(ed_fit_run *R)
     c.k_wd = malloc(sizeof(double) * (size_t)nt);
     c.g_wd = calloc((size_t)nt, sizeof(double));
     c.kbuf = malloc(sizeof(double) * (size_t)nt);
+    c.k_acc = malloc(sizeof(double) * (size_t)nt);
+    c.g_acc = malloc(sizeof(double) * (size_t)nt);
     c.scale = 1.0;
     lbfgsfloatval_t *kv = lbfgs_malloc(nt);
-    if (!c.k_wd || !c.g_wd || !c.kbuf || !kv) {
+    if (!c.k_wd || !c.g_wd || !c.kbuf || !c.k_acc || !c.g_acc || !kv) {
         rc = ed_errf(R->err, "out of memory");
         goto done;
     }
@@ -300,6 +343,7 @@ int fit_lbfgs(ed_fit_run *R)
         lbfgsfloatval_t fx;
         c.watchdog_failed = 0;
         c.tau3_changed = 0;
+        c.have_acc = 0;
         int st = lbfgs(nt, kv, &fx, evaluate, progress, &c, &p);
         /* continue from the last accepted point */
         fs_checkpoint_restore(&c.acc, fs);
@@ -371,6 +415,8 @@ done:
     free(c.k_wd);
     free(c.g_wd);
     free(c.kbuf);
+    free(c.k_acc);
+    free(c.g_acc);
     fs_checkpoint_free(&c.acc);
     fs_checkpoint_free(&c.wd);
     return rc;
