@@ -35,6 +35,9 @@ static void help(void)
         "  --lbfgs-lazy-gradient on|off\n"
         "                      L-BFGS: no adjoint solve at a trial point that the line\n"
         "                      search's Armijo test rejects (default on; same iterates)\n"
+        "  --lbfgs-stale-check on|off\n"
+        "                      inexact L-BFGS: after 3 rejected trials, try a step of 0;\n"
+        "                      if it fails too, end the line search (default on)\n"
         "  --forward newton|chebyshev, --adjoint direct|chebyshev, --update gd|lbfgs|sqp\n"
         "                      override a part of the method\n"
         "  --A N, --B N        inner forward/adjoint iterations of inexact methods\n"
@@ -103,7 +106,7 @@ int cmd_fit(int argc, char **argv)
     const char *dir = NULL, *out = NULL, *mname = NULL, *fwd = NULL, *adj = NULL, *upd = NULL;
     const char *eta = NULL, *gamma = NULL, *kfile = NULL;
     int dual_step = -1, ls_refresh = -1, cap_regrow = -1; /* -1: the method's default */
-    int lazy_gradient = -1;
+    int lazy_gradient = -1, stale_check = -1;
     int lbfgs = 0, force = 0;
     const char *device = NULL, *precision = NULL, *exact_solver = NULL;
     int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1, lbfgs_ls = -1;
@@ -129,6 +132,7 @@ int cmd_fit(int argc, char **argv)
             ed_arg_onoff(&a, "--ls-refresh", &ls_refresh) ||
             ed_arg_onoff(&a, "--cap-regrow", &cap_regrow) ||
             ed_arg_onoff(&a, "--lbfgs-lazy-gradient", &lazy_gradient) ||
+            ed_arg_onoff(&a, "--lbfgs-stale-check", &stale_check) ||
             ed_arg_double(&a, "--dual-ratio", &dual_ratio, 1, 100) ||
             ed_arg_str(&a, "--gamma", &gamma) || ed_arg_int(&a, "--iters", &iters, 0, 100000000) ||
             ed_arg_double(&a, "--time-limit", &time_limit, 0, 1e9) ||
@@ -242,6 +246,8 @@ int cmd_fit(int argc, char **argv)
         o.cap_regrow = cap_regrow;
     if (lazy_gradient >= 0)
         o.lbfgs_lazy_gradient = lazy_gradient;
+    if (stale_check >= 0)
+        o.lbfgs_stale_check = stale_check;
     if (dual_ratio > 0)
         o.dual_ratio = dual_ratio;
     if (gamma) {

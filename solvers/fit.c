@@ -48,6 +48,7 @@ ed_fit_opts ed_fit_defaults(const ed_method *m)
     o.lbfgs_m = 8;
     o.lbfgs_max_dk = -1;
     o.lbfgs_lazy_gradient = 1;
+    o.lbfgs_stale_check = 1;
     o.seed = 1;
     o.sqp = ed_sqp_defaults();
     return o;

@@ -56,6 +56,8 @@ typedef struct {
                                 (ed_fit_lbfgs_max_dk) */
     int lbfgs_lazy_gradient; /* L-BFGS: no adjoint at a trial that its line search's
                                 Armijo test rejects (fit_lbfgs.c, armijo_rejects) */
+    int lbfgs_stale_check;   /* inexact L-BFGS: end a line search whose step-0 trial
+                                fails too (fit_lbfgs.c, stale_objective) */
     unsigned long seed;
     int device_gpu;  /* Chebyshev inner solves on the GPU (solvers/cuda/gpu.h) */
     int gpu_float;   /* GPU states and kernels in float */
@@ -101,6 +103,7 @@ typedef struct {
     int ls_refreshes;             /* objective refreshes of gradient descent (fit_gd.c) */
     long lbfgs_evaluations;       /* L-BFGS: objective evaluations (trial points) */
     long lbfgs_gradients_skipped; /* ... of which rejected without a gradient */
+    int lbfgs_stale_searches;     /* line searches ended by stale_objective */
     int A_final, B_final;
     double gamma;
     double rho, alpha_jacobi;

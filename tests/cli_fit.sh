@@ -89,6 +89,38 @@ print("%s: %d evaluations, %d gradients skipped, same iterates" % (lazy.split("/
 PY
 done
 
+# the stale-objective check: on a starved run (A = B = 16) some line searches
+# end after a step of 0 fails too; each is one that, without the check, would
+# have failed anyway (same iterates and events, restarts included), so the
+# check only saves the evaluations in between
+for v in on off; do
+    "$ED" fit "$T/c4" --method type2-inexact --lbfgs --A 16 --B 16 --lbfgs-stale-check $v \
+        --iters 30 --P 5 -o "$T/stale-$v" -q
+    ok test $? -eq 0
+done
+ok python3 - "$T/stale-on" "$T/stale-off" <<'PY'
+import csv, json, sys
+on, off = sys.argv[1], sys.argv[2]
+def rows(d):
+    return [{c: v for c, v in r.items() if c not in ("time_s", "forward_s", "adjoint_s")}
+            for r in csv.DictReader(open(d + "/iterations.csv"))]
+if rows(on) != rows(off):
+    sys.exit("iterates differ")
+s_on, s_off = (json.load(open(d + "/summary.json")) for d in (on, off))
+m_on, m_off = (json.load(open(d + "/meta.json"))["options"]["lbfgs_stale_check"] for d in (on, off))
+if not (m_on is True and m_off is False):
+    sys.exit("meta.json lbfgs_stale_check %r %r" % (m_on, m_off))
+n = s_on["lbfgs_stale_searches"]
+if not n > 0 or s_off["lbfgs_stale_searches"] != 0:
+    sys.exit("stale searches %d (on), %d (off)" % (n, s_off["lbfgs_stale_searches"]))
+if not s_on["lbfgs_evaluations"] < s_off["lbfgs_evaluations"]:
+    sys.exit("evaluations %d (on) against %d (off)" % (s_on["lbfgs_evaluations"], s_off["lbfgs_evaluations"]))
+print("stale check: %d searches ended early, %d evaluations against %d, same iterates"
+      % (n, s_on["lbfgs_evaluations"], s_off["lbfgs_evaluations"]))
+PY
+# exact methods have no stale objective: the check is off for them
+ok python3 -c "import json,sys; sys.exit(json.load(open('$T/type1-exact-lbfgs/meta.json'))['options']['lbfgs_stale_check'] is not False)"
+
 # the line-search cap by method (10 inexact Chebyshev, 40 otherwise) and by option
 lsc() { python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["options"]["lbfgs_linesearch"])' "$1/meta.json"; }
 ok test "$(lsc "$T/type2-inexact-lbfgs")" = 10
@@ -290,6 +322,7 @@ ok refuse --method type1-exact --dual-step maybe
 ok refuse --method type2-inexact --ls-refresh maybe
 ok refuse --method type2-inexact --cap-regrow 2
 ok refuse --method type2-inexact --lbfgs --lbfgs-lazy-gradient maybe
+ok refuse --method type2-inexact --lbfgs --lbfgs-stale-check 1
 ok refuse --method type1-exact --forward magic
 ok refuse --method type2-inexact --lbfgs --lbfgs-max-dk -0.1
 ok refuse --method type1-exact --time-limit 0

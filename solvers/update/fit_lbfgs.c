@@ -35,6 +35,11 @@ typedef struct {
     int have_acc;
     double f_acc;
     double *k_acc, *g_acc;
+    /* the stale-objective check (see stale_objective): trials rejected
+     * after a forward since the last accepted point, and whether the rest
+     * of this line search is to be refused without a forward */
+    int ls_rejects;
+    int ls_hopeless;
 } lbfgs_ctx;
 
 /* The largest change of k in a step of an inexact Chebyshev forward, as a
@@ -141,9 +146,40 @@ static int armijo_rejects(const lbfgs_ctx *c, const double *k, int n, double C)
     return C > bound + 1e-9 * (fabs(c->f_acc) + fabs(bound));
 }
 
+/* the rejected trial after which a step of 0 is tried (stale_objective) */
+#define LBFGS_STALE_CHECK 3
+/* ... and counts as failing only this far (relative to f0) above f0 */
+#define LBFGS_STALE_MARGIN 1e-6
+
+/* Under an inexact method each trial continues the forward from the
+ * accepted state. If that state had not converged, its objective f0 may be
+ * too low, and then no trial passes the Armijo test, whatever its step:
+ * libLBFGS halves the step until its evaluation cap and gives up, each
+ * halving a forward. After LBFGS_STALE_CHECK rejected trials, a trial at the
+ * accepted k itself (a step of 0) tells: if it too ends above f0, shorter
+ * steps cannot pass, and the rest of the search is refused without a
+ * forward. The restart that follows starts with a forward at that k from
+ * the same state, the refreshed objective (as gradient descent's objective
+ * refresh, fit_gd.c). Returns 1 when the objective is stale. */
+static int stale_objective(lbfgs_ctx *c)
+{
+    ed_fit_run *R = c->R;
+    ed_fit_state *fs = &R->fs;
+    double C0;
+    ed_err e;
+    fs_checkpoint_restore(&c->acc, fs);
+    if (fs_forward_trial(fs, c->k_acc, &C0, &e) || !isfinite(C0))
+        return 0; /* left to the line search and the watchdog */
+    ed_log(2, "  L-BFGS line search: %d trials rejected; a step of 0 gives %.6e against %.6e",
+           c->ls_rejects, C0, c->f_acc);
+    return C0 >= c->f_acc + LBFGS_STALE_MARGIN * fabs(c->f_acc);
+}
+
 static void remember_accepted(lbfgs_ctx *c, double f, const double *k, const double *g, int n)
 {
     c->have_acc = 1;
+    c->ls_rejects = 0;
+    c->ls_hopeless = 0;
     c->f_acc = f;
     memcpy(c->k_acc, k, sizeof(double) * (size_t)n);
     memcpy(c->g_acc, g, sizeof(double) * (size_t)n);
@@ -164,6 +200,8 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
         c->budget_done = 1;
         return rejected(g, n);
     }
+    if (c->ls_hopeless)
+        return rejected(g, n); /* stale_objective said no step can pass */
     R->res->lbfgs_evaluations++;
     for (int t = 0; t < n; t++)
         k[t] = c->scale * u[t];
@@ -179,7 +217,13 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
         R->res->nan_events++;
         return rejected(g, n);
     }
-    if (R->o->lbfgs_lazy_gradient && armijo_rejects(c, k, n, C)) {
+    int rejects = armijo_rejects(c, k, n, C);
+    if (rejects && R->o->lbfgs_stale_check && !R->o->exact &&
+        ++c->ls_rejects == LBFGS_STALE_CHECK && stale_objective(c)) {
+        R->res->lbfgs_stale_searches++;
+        c->ls_hopeless = 1;
+    }
+    if (rejects && R->o->lbfgs_lazy_gradient) {
         R->res->lbfgs_gradients_skipped++;
         memset(g, 0, sizeof *g * (size_t)n); /* never read */
         return C;
@@ -344,6 +388,8 @@ int fit_lbfgs(ed_fit_run *R)
         c.watchdog_failed = 0;
         c.tau3_changed = 0;
         c.have_acc = 0;
+        c.ls_rejects = 0;
+        c.ls_hopeless = 0;
         int st = lbfgs(nt, kv, &fx, evaluate, progress, &c, &p);
         /* continue from the last accepted point */
         fs_checkpoint_restore(&c.acc, fs);
