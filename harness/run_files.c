@@ -262,7 +262,7 @@ int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method
     json_object_set_new(op, "lbfgs_linesearch", json_integer(ed_fit_lbfgs_linesearch(o)));
     json_object_set_new(op, "lbfgs_max_dk", json_real(ed_fit_lbfgs_max_dk(o)));
     json_object_set_new(op, "lbfgs_lazy_gradient", json_boolean(o->lbfgs_lazy_gradient));
-    json_object_set_new(op, "lbfgs_stale_check", json_boolean(o->lbfgs_stale_check && !o->exact));
+    json_object_set_new(op, "lbfgs_stale_check", json_boolean(ed_fit_lbfgs_stale_check(o)));
     json_object_set_new(op, "device", json_string(o->device_gpu ? "gpu" : "cpu"));
     json_object_set_new(op, "precision", json_string(o->gpu_float ? "float" : "double"));
     json_object_set_new(root, "options", op);
@@ -321,6 +321,7 @@ int ed_run_write_summary(const char *dir, const char *method, const ed_fit_resul
     json_object_set_new(root, "ls_refreshes", json_integer(r->ls_refreshes));
     json_object_set_new(root, "lbfgs_evaluations", json_integer(r->lbfgs_evaluations));
     json_object_set_new(root, "lbfgs_gradients_skipped", json_integer(r->lbfgs_gradients_skipped));
+    json_object_set_new(root, "lbfgs_stale_checks", json_integer(r->lbfgs_stale_checks));
     json_object_set_new(root, "lbfgs_stale_searches", json_integer(r->lbfgs_stale_searches));
     json_object_set_new(root, "nan_events", json_integer(r->nan_events));
     json_object_set_new(root, "A_final", json_integer(r->A_final));

@@ -75,6 +75,9 @@ int ed_fit_cap_regrow(const ed_fit_opts *o);
 int ed_fit_lbfgs_linesearch(const ed_fit_opts *o);
 /* The L-BFGS trial step cap (a fraction of max|k|, 0: none) they give. */
 double ed_fit_lbfgs_max_dk(const ed_fit_opts *o);
+/* Whether the stale-objective check is in effect: L-BFGS under an inexact
+ * method with lbfgs_stale_check on. */
+int ed_fit_lbfgs_stale_check(const ed_fit_opts *o);
 
 /* One row of iterations.csv. obj_exact is NaN when not computed. */
 typedef struct {
@@ -103,7 +106,8 @@ typedef struct {
     int ls_refreshes;             /* objective refreshes of gradient descent (fit_gd.c) */
     long lbfgs_evaluations;       /* L-BFGS: objective evaluations (trial points) */
     long lbfgs_gradients_skipped; /* ... of which rejected without a gradient */
-    int lbfgs_stale_searches;     /* line searches ended by stale_objective */
+    int lbfgs_stale_checks;       /* step-0 trials of the stale-objective check */
+    int lbfgs_stale_searches;     /* ... that ended their line search */
     int A_final, B_final;
     double gamma;
     double rho, alpha_jacobi;

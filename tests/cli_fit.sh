@@ -90,33 +90,40 @@ PY
 done
 
 # the stale-objective check: on a starved run (A = B = 16) some line searches
-# end after a step of 0 fails too; each is one that, without the check, would
-# have failed anyway (same iterates and events, restarts included), so the
-# check only saves the evaluations in between
+# end after a step of 0 fails too. The check predicts that no later trial of
+# the search would pass; here each such search is one that would have failed
+# anyway without the check (same iterates and events, restarts included), so
+# the check only saved the evaluations in between. With the lazy gradient
+# off as well, the same iterates again.
 for v in on off; do
     "$ED" fit "$T/c4" --method type2-inexact --lbfgs --A 16 --B 16 --lbfgs-stale-check $v \
         --iters 30 --P 5 -o "$T/stale-$v" -q
     ok test $? -eq 0
 done
-ok python3 - "$T/stale-on" "$T/stale-off" <<'PY'
+"$ED" fit "$T/c4" --method type2-inexact --lbfgs --A 16 --B 16 --lbfgs-lazy-gradient off \
+    --iters 30 --P 5 -o "$T/stale-eager" -q
+ok test $? -eq 0
+ok python3 - "$T/stale-on" "$T/stale-off" "$T/stale-eager" <<'PY'
 import csv, json, sys
-on, off = sys.argv[1], sys.argv[2]
+on, off, eager = sys.argv[1], sys.argv[2], sys.argv[3]
 def rows(d):
     return [{c: v for c, v in r.items() if c not in ("time_s", "forward_s", "adjoint_s")}
             for r in csv.DictReader(open(d + "/iterations.csv"))]
-if rows(on) != rows(off):
+if rows(on) != rows(off) or rows(on) != rows(eager):
     sys.exit("iterates differ")
 s_on, s_off = (json.load(open(d + "/summary.json")) for d in (on, off))
 m_on, m_off = (json.load(open(d + "/meta.json"))["options"]["lbfgs_stale_check"] for d in (on, off))
 if not (m_on is True and m_off is False):
     sys.exit("meta.json lbfgs_stale_check %r %r" % (m_on, m_off))
 n = s_on["lbfgs_stale_searches"]
-if not n > 0 or s_off["lbfgs_stale_searches"] != 0:
+if not n > 0 or s_off["lbfgs_stale_searches"] != 0 or s_off["lbfgs_stale_checks"] != 0:
     sys.exit("stale searches %d (on), %d (off)" % (n, s_off["lbfgs_stale_searches"]))
+if not s_on["lbfgs_stale_checks"] >= n:
+    sys.exit("%d checks for %d stale searches" % (s_on["lbfgs_stale_checks"], n))
 if not s_on["lbfgs_evaluations"] < s_off["lbfgs_evaluations"]:
     sys.exit("evaluations %d (on) against %d (off)" % (s_on["lbfgs_evaluations"], s_off["lbfgs_evaluations"]))
-print("stale check: %d searches ended early, %d evaluations against %d, same iterates"
-      % (n, s_on["lbfgs_evaluations"], s_off["lbfgs_evaluations"]))
+print("stale check: %d of %d checks ended their search, %d evaluations against %d, same iterates"
+      % (n, s_on["lbfgs_stale_checks"], s_on["lbfgs_evaluations"], s_off["lbfgs_evaluations"]))
 PY
 # exact methods have no stale objective: the check is off for them
 ok python3 -c "import json,sys; sys.exit(json.load(open('$T/type1-exact-lbfgs/meta.json'))['options']['lbfgs_stale_check'] is not False)"

@@ -33,6 +33,7 @@ typedef struct {
      * armijo_rejects): its objective, k and gradient in k; have_acc is 0
      * until the first evaluation of each lbfgs() call */
     int have_acc;
+    int acc_from_start; /* f_acc came from the first evaluation of this lbfgs() call */
     double f_acc;
     double *k_acc, *g_acc;
     /* the stale-objective check (see stale_objective): trials rejected
@@ -135,20 +136,21 @@ static lbfgsfloatval_t rejected(lbfgsfloatval_t *g, int n)
  * up), so it is not computed: an adjoint solve saved per rejected trial.
  * The test is decided with a margin, so that a trial that libLBFGS might
  * accept after its own rounding always gets its gradient. */
-static int armijo_rejects(const lbfgs_ctx *c, const double *k, int n, double C)
+static int armijo_rejects(const lbfgs_ctx *c, const double *k, int n, double C, double *dg_out)
 {
     if (!c->have_acc)
         return 0; /* the start point of lbfgs(): its gradient is needed */
     double dg = 0;
     for (int t = 0; t < n; t++)
         dg += c->g_acc[t] * (k[t] - c->k_acc[t]);
+    *dg_out = dg;
     double bound = c->f_acc + c->R->o->armijo * dg;
     return C > bound + 1e-9 * (fabs(c->f_acc) + fabs(bound));
 }
 
 /* the rejected trial after which a step of 0 is tried (stale_objective) */
 #define LBFGS_STALE_CHECK 3
-/* ... and counts as failing only this far (relative to f0) above f0 */
+/* ... and counts as stale only this far (relative to f0) above f0 */
 #define LBFGS_STALE_MARGIN 1e-6
 
 /* Under an inexact method each trial continues the forward from the
@@ -156,28 +158,50 @@ static int armijo_rejects(const lbfgs_ctx *c, const double *k, int n, double C)
  * too low, and then no trial passes the Armijo test, whatever its step:
  * libLBFGS halves the step until its evaluation cap and gives up, each
  * halving a forward. After LBFGS_STALE_CHECK rejected trials, a trial at the
- * accepted k itself (a step of 0) tells: if it too ends above f0, shorter
- * steps cannot pass, and the rest of the search is refused without a
- * forward. The restart that follows starts with a forward at that k from
- * the same state, the refreshed objective (as gradient descent's objective
- * refresh, fit_gd.c). Returns 1 when the objective is stale. */
-static int stale_objective(lbfgs_ctx *c)
+ * accepted k itself (a step of 0) gives C0. Along the line, C(s) ~ C0 + s dg
+ * with dg = g0.d < 0, and the test passes where C(s) <= f0 + ftol s dg, that
+ * is C0 - f0 <= (1 - ftol) s |dg|. The later trials have at most half the
+ * last rejected step s_r, so if C0 - f0 exceeds (1 - ftol) s_r |dg| / 2,
+ * none of them can pass under that linear model: the rest of the search is
+ * refused without a forward. It is a prediction, not a proof (curvature
+ * can bend C(s) either way). The restart that follows starts with a forward
+ * at that k from the same state, the refreshed objective (as gradient
+ * descent's objective refresh, fit_gd.c). dg_last is g0 . (k_r - k0) of the
+ * last rejected trial, s_r dg. Returns 1 when the objective is stale. */
+static int stale_objective(lbfgs_ctx *c, double dg_last)
 {
     ed_fit_run *R = c->R;
     ed_fit_state *fs = &R->fs;
     double C0;
     ed_err e;
+    R->res->lbfgs_stale_checks++;
     fs_checkpoint_restore(&c->acc, fs);
     if (fs_forward_trial(fs, c->k_acc, &C0, &e) || !isfinite(C0))
         return 0; /* left to the line search and the watchdog */
-    ed_log(2, "  L-BFGS line search: %d trials rejected; a step of 0 gives %.6e against %.6e",
-           c->ls_rejects, C0, c->f_acc);
-    return C0 >= c->f_acc + LBFGS_STALE_MARGIN * fabs(c->f_acc);
+    double need = 0.5 * (1 - R->o->armijo) * fabs(dg_last);
+    ed_log(2,
+           "  L-BFGS line search: %d trials rejected; a step of 0 gives %.6e against %.6e "
+           "(stale above %.6e)",
+           c->ls_rejects, C0, c->f_acc, c->f_acc + fmax(need, LBFGS_STALE_MARGIN * fabs(c->f_acc)));
+    return C0 - c->f_acc > fmax(need, LBFGS_STALE_MARGIN * fabs(c->f_acc));
 }
 
-static void remember_accepted(lbfgs_ctx *c, double f, const double *k, const double *g, int n)
+/* Whether the stale-objective check runs after this rejected trial: under an
+ * inexact method, at the LBFGS_STALE_CHECK-th rejection, if the search has
+ * evaluations left, and not in the first search of an lbfgs() call, whose
+ * f0 comes from a forward at the same k from the same state (C0 = f0). */
+static int stale_check_due(lbfgs_ctx *c)
+{
+    const ed_fit_opts *o = c->R->o;
+    return ed_fit_lbfgs_stale_check(o) && !c->acc_from_start &&
+           ++c->ls_rejects == LBFGS_STALE_CHECK && ed_fit_lbfgs_linesearch(o) > LBFGS_STALE_CHECK;
+}
+
+static void remember_accepted(lbfgs_ctx *c, double f, const double *k, const double *g, int n,
+                              int from_start)
 {
     c->have_acc = 1;
+    c->acc_from_start = from_start;
     c->ls_rejects = 0;
     c->ls_hopeless = 0;
     c->f_acc = f;
@@ -201,7 +225,7 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
         return rejected(g, n);
     }
     if (c->ls_hopeless)
-        return rejected(g, n); /* stale_objective said no step can pass */
+        return rejected(g, n); /* stale_objective predicted that no step passes */
     R->res->lbfgs_evaluations++;
     for (int t = 0; t < n; t++)
         k[t] = c->scale * u[t];
@@ -217,11 +241,16 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
         R->res->nan_events++;
         return rejected(g, n);
     }
-    int rejects = armijo_rejects(c, k, n, C);
-    if (rejects && R->o->lbfgs_stale_check && !R->o->exact &&
-        ++c->ls_rejects == LBFGS_STALE_CHECK && stale_objective(c)) {
-        R->res->lbfgs_stale_searches++;
-        c->ls_hopeless = 1;
+    double dg = 0;
+    int rejects = armijo_rejects(c, k, n, C, &dg);
+    if (rejects && stale_check_due(c)) {
+        if (stale_objective(c, dg)) {
+            R->res->lbfgs_stale_searches++;
+            c->ls_hopeless = 1;
+        }
+        /* fs now holds the step-0 trial, not this one: no gradient here */
+        memset(g, 0, sizeof *g * (size_t)n); /* never read (rejected) */
+        return C;
     }
     if (rejects && R->o->lbfgs_lazy_gradient) {
         R->res->lbfgs_gradients_skipped++;
@@ -235,7 +264,7 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
         return rejected(g, n);
     }
     if (!c->have_acc)
-        remember_accepted(c, C, k, g, n);
+        remember_accepted(c, C, k, g, n, 1);
     for (int t = 0; t < n; t++)
         g[t] *= c->scale; /* dC/du */
     return C;
@@ -285,7 +314,7 @@ static int progress(void *inst, const lbfgsfloatval_t *u, const lbfgsfloatval_t 
         R->k[t] = c->scale * u[t];
         R->g[t] = gu[t] / c->scale;
     }
-    remember_accepted(c, fx, R->k, R->g, n);
+    remember_accepted(c, fx, R->k, R->g, n, 0);
     c->it++;
     char event[64] = "";
     /* tau3 continuation changes the objective: restart L-BFGS afterwards */
@@ -317,6 +346,11 @@ int ed_fit_lbfgs_linesearch(const ed_fit_opts *o)
     if (o->lbfgs_linesearch > 0)
         return o->lbfgs_linesearch;
     return inexact_chebyshev(o) ? o->max_backtracks / 2 : o->max_backtracks + 20;
+}
+
+int ed_fit_lbfgs_stale_check(const ed_fit_opts *o)
+{
+    return o->lbfgs_stale_check && o->update == ED_UPD_LBFGS && !o->exact;
 }
 
 double ed_fit_lbfgs_max_dk(const ed_fit_opts *o)
