@@ -23,6 +23,14 @@ typedef struct {
     double misfit_best; /* its exact misfit */
 } ed_fit_run;
 
+/* The stale-objective test shared by gradient descent's objective refresh
+ * (fit_gd.c) and L-BFGS's stale check (fit_lbfgs.c): after this many
+ * rejected trials of a line search, a trial at a step of 0 is run, and it
+ * counts as failing only when it ends more than ED_FIT_STALE_MARGIN |C|
+ * above the bound, so that rounding in an accurate C starts nothing. */
+#define ED_FIT_STALE_TRIALS 3
+#define ED_FIT_STALE_MARGIN 1e-6
+
 /* Records k as the last verified point with exact misfit m. */
 void fit_mark_verified(ed_fit_run *R, const double *k, double m);
 

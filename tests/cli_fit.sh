@@ -58,6 +58,18 @@ for m in type1-exact type1-inexact type2-inexact; do
     ok test $? -eq 0
     ok check_run "$T/$m-lbfgs" 20
 done
+same_iterates() { # same_iterates RUN RUN...: every non-timing column of iterations.csv equal
+    python3 - "$@" <<'PY'
+import csv, sys
+def rows(d):
+    return [{c: v for c, v in r.items() if c not in ("time_s", "forward_s", "adjoint_s")}
+            for r in csv.DictReader(open(d + "/iterations.csv"))]
+first = rows(sys.argv[1])
+for d in sys.argv[2:]:
+    if rows(d) != first:
+        sys.exit("iterates of %s differ from %s" % (d, sys.argv[1]))
+PY
+}
 # the lazy L-BFGS gradient skips the adjoint only where libLBFGS's line search
 # rejects the trial and never reads the gradient: with it off, the same
 # iterates (every column but the timings) and the same k, the same number of
@@ -66,16 +78,11 @@ for m in type1-exact type2-inexact; do
     "$ED" fit "$T/c4" --method $m --lbfgs --lbfgs-lazy-gradient off --iters 30 --P 5 \
         -o "$T/$m-lbfgs-eager" -q
     ok test $? -eq 0
+    ok same_iterates "$T/$m-lbfgs" "$T/$m-lbfgs-eager"
+    ok cmp -s "$T/$m-lbfgs/k.txt" "$T/$m-lbfgs-eager/k.txt"
     ok python3 - "$T/$m-lbfgs" "$T/$m-lbfgs-eager" <<'PY'
-import csv, json, sys
+import json, sys
 lazy, eager = sys.argv[1], sys.argv[2]
-def rows(d):
-    return [{c: v for c, v in r.items() if c not in ("time_s", "forward_s", "adjoint_s")}
-            for r in csv.DictReader(open(d + "/iterations.csv"))]
-if rows(lazy) != rows(eager):
-    sys.exit("iterates differ")
-if open(lazy + "/k.txt").read() != open(eager + "/k.txt").read():
-    sys.exit("k differs")
 sl, se = (json.load(open(d + "/summary.json")) for d in (lazy, eager))
 ml, me = (json.load(open(d + "/meta.json"))["options"]["lbfgs_lazy_gradient"] for d in (lazy, eager))
 if not (ml is True and me is False):
@@ -103,14 +110,10 @@ done
 "$ED" fit "$T/c4" --method type2-inexact --lbfgs --A 16 --B 16 --lbfgs-lazy-gradient off \
     --iters 30 --P 5 -o "$T/stale-eager" -q
 ok test $? -eq 0
-ok python3 - "$T/stale-on" "$T/stale-off" "$T/stale-eager" <<'PY'
-import csv, json, sys
-on, off, eager = sys.argv[1], sys.argv[2], sys.argv[3]
-def rows(d):
-    return [{c: v for c, v in r.items() if c not in ("time_s", "forward_s", "adjoint_s")}
-            for r in csv.DictReader(open(d + "/iterations.csv"))]
-if rows(on) != rows(off) or rows(on) != rows(eager):
-    sys.exit("iterates differ")
+ok same_iterates "$T/stale-on" "$T/stale-off" "$T/stale-eager"
+ok python3 - "$T/stale-on" "$T/stale-off" <<'PY'
+import json, sys
+on, off = sys.argv[1], sys.argv[2]
 s_on, s_off = (json.load(open(d + "/summary.json")) for d in (on, off))
 m_on, m_off = (json.load(open(d + "/meta.json"))["options"]["lbfgs_stale_check"] for d in (on, off))
 if not (m_on is True and m_off is False):

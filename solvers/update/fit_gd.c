@@ -30,13 +30,8 @@ static double predicted_decrease(int nt, const double *k, const double *kt, cons
     return s;
 }
 
-/* the line search's trial after which a step of 0 is tried (stale C) */
-#define LS_STALE_CHECK 2
 /* refreshes in a row before a line search may fail (and backtrack) */
 #define LS_REFRESH_MAX 3
-/* a step of 0 counts as failing only this far (relative to C) above the
- * bound, so that rounding in an accurate C starts no refresh */
-#define LS_STALE_MARGIN 1e-6
 
 /* edbench's additions to Algorithm 1 apply to inexact gradient descent only */
 static int inexact_gd(const ed_fit_opts *o)
@@ -125,7 +120,7 @@ int fit_gd(ed_fit_run *R)
                 saw_nan = 1;
             }
             s *= o->beta;
-            if (bt == LS_STALE_CHECK && may_refresh && !saw_nan) {
+            if (bt + 1 == ED_FIT_STALE_TRIALS && may_refresh && !saw_nan) {
                 /* Is C itself too low? The trials continue the forward from
                  * the accepted state; if that state had not converged after
                  * the last step's A iterations, every trial ends higher than
@@ -146,7 +141,7 @@ int fit_gd(ed_fit_run *R)
                     saw_nan = 1;
                     break;
                 }
-                if (Ct >= C + loose + LS_STALE_MARGIN * fabs(C)) {
+                if (Ct >= C + loose + ED_FIT_STALE_MARGIN * fabs(C)) {
                     stale = 1;
                     break;
                 }

@@ -121,12 +121,19 @@ static int step_too_long(const lbfgs_ctx *c, const double *k, int n)
     return 0;
 }
 
-/* What evaluate returns for a point that must not be accepted: +inf with
- * a zero gradient, so that libLBFGS's line search halves its step. */
-static lbfgsfloatval_t rejected(lbfgsfloatval_t *g, int n)
+/* What evaluate returns without a gradient: f with a zero g (which
+ * libLBFGS reads only at a trial that it accepts). */
+static lbfgsfloatval_t without_gradient(lbfgsfloatval_t *g, int n, lbfgsfloatval_t f)
 {
     memset(g, 0, sizeof *g * (size_t)n);
-    return INFINITY;
+    return f;
+}
+
+/* What evaluate returns for a point that must not be accepted: +inf, so
+ * that libLBFGS's line search halves its step. */
+static lbfgsfloatval_t rejected(lbfgsfloatval_t *g, int n)
+{
+    return without_gradient(g, n, INFINITY);
 }
 
 /* Whether libLBFGS's backtracking line search will reject a trial whose
@@ -148,16 +155,11 @@ static int armijo_rejects(const lbfgs_ctx *c, const double *k, int n, double C, 
     return C > bound + 1e-9 * (fabs(c->f_acc) + fabs(bound));
 }
 
-/* the rejected trial after which a step of 0 is tried (stale_objective) */
-#define LBFGS_STALE_CHECK 3
-/* ... and counts as stale only this far (relative to f0) above f0 */
-#define LBFGS_STALE_MARGIN 1e-6
-
 /* Under an inexact method each trial continues the forward from the
  * accepted state. If that state had not converged, its objective f0 may be
  * too low, and then no trial passes the Armijo test, whatever its step:
  * libLBFGS halves the step until its evaluation cap and gives up, each
- * halving a forward. After LBFGS_STALE_CHECK rejected trials, a trial at the
+ * halving a forward. After ED_FIT_STALE_TRIALS rejected trials, a trial at the
  * accepted k itself (a step of 0) gives C0. Along the line, C(s) ~ C0 + s dg
  * with dg = g0.d < 0, and the test passes where C(s) <= f0 + ftol s dg, that
  * is C0 - f0 <= (1 - ftol) s |dg|. The later trials have at most half the
@@ -178,23 +180,25 @@ static int stale_objective(lbfgs_ctx *c, double dg_last)
     fs_checkpoint_restore(&c->acc, fs);
     if (fs_forward_trial(fs, c->k_acc, &C0, &e) || !isfinite(C0))
         return 0; /* left to the line search and the watchdog */
-    double need = 0.5 * (1 - R->o->armijo) * fabs(dg_last);
+    double above =
+        fmax(0.5 * (1 - R->o->armijo) * fabs(dg_last), ED_FIT_STALE_MARGIN * fabs(c->f_acc));
     ed_log(2,
            "  L-BFGS line search: %d trials rejected; a step of 0 gives %.6e against %.6e "
            "(stale above %.6e)",
-           c->ls_rejects, C0, c->f_acc, c->f_acc + fmax(need, LBFGS_STALE_MARGIN * fabs(c->f_acc)));
-    return C0 - c->f_acc > fmax(need, LBFGS_STALE_MARGIN * fabs(c->f_acc));
+           c->ls_rejects, C0, c->f_acc, c->f_acc + above);
+    return C0 - c->f_acc > above;
 }
 
 /* Whether the stale-objective check runs after this rejected trial: under an
- * inexact method, at the LBFGS_STALE_CHECK-th rejection, if the search has
+ * inexact method, at the ED_FIT_STALE_TRIALS-th rejection, if the search has
  * evaluations left, and not in the first search of an lbfgs() call, whose
  * f0 comes from a forward at the same k from the same state (C0 = f0). */
 static int stale_check_due(lbfgs_ctx *c)
 {
     const ed_fit_opts *o = c->R->o;
     return ed_fit_lbfgs_stale_check(o) && !c->acc_from_start &&
-           ++c->ls_rejects == LBFGS_STALE_CHECK && ed_fit_lbfgs_linesearch(o) > LBFGS_STALE_CHECK;
+           ++c->ls_rejects == ED_FIT_STALE_TRIALS &&
+           ed_fit_lbfgs_linesearch(o) > ED_FIT_STALE_TRIALS;
 }
 
 static void remember_accepted(lbfgs_ctx *c, double f, const double *k, const double *g, int n,
@@ -242,20 +246,19 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
         return rejected(g, n);
     }
     double dg = 0;
-    int rejects = armijo_rejects(c, k, n, C, &dg);
-    if (rejects && stale_check_due(c)) {
-        if (stale_objective(c, dg)) {
-            R->res->lbfgs_stale_searches++;
-            c->ls_hopeless = 1;
+    if (armijo_rejects(c, k, n, C, &dg)) {
+        if (stale_check_due(c)) {
+            if (stale_objective(c, dg)) {
+                R->res->lbfgs_stale_searches++;
+                c->ls_hopeless = 1;
+            }
+            /* fs now holds the step-0 trial, not this one: no gradient here */
+            return without_gradient(g, n, C);
         }
-        /* fs now holds the step-0 trial, not this one: no gradient here */
-        memset(g, 0, sizeof *g * (size_t)n); /* never read (rejected) */
-        return C;
-    }
-    if (rejects && R->o->lbfgs_lazy_gradient) {
-        R->res->lbfgs_gradients_skipped++;
-        memset(g, 0, sizeof *g * (size_t)n); /* never read */
-        return C;
+        if (R->o->lbfgs_lazy_gradient) {
+            R->res->lbfgs_gradients_skipped++;
+            return without_gradient(g, n, C);
+        }
     }
     fs_accept(fs);
     int gr = fs_gradient(fs, k, g, &e);
@@ -421,9 +424,8 @@ int fit_lbfgs(ed_fit_run *R)
         lbfgsfloatval_t fx;
         c.watchdog_failed = 0;
         c.tau3_changed = 0;
-        c.have_acc = 0;
-        c.ls_rejects = 0;
-        c.ls_hopeless = 0;
+        c.have_acc = 0;    /* remember_accepted resets ls_rejects at the first evaluation */
+        c.ls_hopeless = 0; /* read before it */
         int st = lbfgs(nt, kv, &fx, evaluate, progress, &c, &p);
         /* continue from the last accepted point */
         fs_checkpoint_restore(&c.acc, fs);
