@@ -58,6 +58,9 @@ for m in type1-exact type1-inexact type2-inexact; do
     ok test $? -eq 0
     ok check_run "$T/$m-lbfgs" 20
 done
+meta_option() { # meta_option RUN NAME: meta.json's options.NAME, as JSON (true, 10, 0.1)
+    python3 -c 'import json,sys; print(json.dumps(json.load(open(sys.argv[1] + "/meta.json"))["options"][sys.argv[2]]))' "$1" "$2"
+}
 same_iterates() { # same_iterates RUN RUN...: every non-timing column of iterations.csv equal
     python3 - "$@" <<'PY'
 import csv, sys
@@ -80,13 +83,12 @@ for m in type1-exact type2-inexact; do
     ok test $? -eq 0
     ok same_iterates "$T/$m-lbfgs" "$T/$m-lbfgs-eager"
     ok cmp -s "$T/$m-lbfgs/k.txt" "$T/$m-lbfgs-eager/k.txt"
+    ok test "$(meta_option "$T/$m-lbfgs" lbfgs_lazy_gradient)" = true
+    ok test "$(meta_option "$T/$m-lbfgs-eager" lbfgs_lazy_gradient)" = false
     ok python3 - "$T/$m-lbfgs" "$T/$m-lbfgs-eager" <<'PY'
 import json, sys
 lazy, eager = sys.argv[1], sys.argv[2]
 sl, se = (json.load(open(d + "/summary.json")) for d in (lazy, eager))
-ml, me = (json.load(open(d + "/meta.json"))["options"]["lbfgs_lazy_gradient"] for d in (lazy, eager))
-if not (ml is True and me is False):
-    sys.exit("meta.json lbfgs_lazy_gradient %r %r" % (ml, me))
 if sl["lbfgs_evaluations"] != se["lbfgs_evaluations"]:
     sys.exit("evaluations %d against %d" % (sl["lbfgs_evaluations"], se["lbfgs_evaluations"]))
 if se["lbfgs_gradients_skipped"] != 0 or not sl["lbfgs_gradients_skipped"] > 0:
@@ -111,13 +113,12 @@ done
     --iters 30 --P 5 -o "$T/stale-eager" -q
 ok test $? -eq 0
 ok same_iterates "$T/stale-on" "$T/stale-off" "$T/stale-eager"
+ok test "$(meta_option "$T/stale-on" lbfgs_stale_check)" = true
+ok test "$(meta_option "$T/stale-off" lbfgs_stale_check)" = false
 ok python3 - "$T/stale-on" "$T/stale-off" <<'PY'
 import json, sys
 on, off = sys.argv[1], sys.argv[2]
 s_on, s_off = (json.load(open(d + "/summary.json")) for d in (on, off))
-m_on, m_off = (json.load(open(d + "/meta.json"))["options"]["lbfgs_stale_check"] for d in (on, off))
-if not (m_on is True and m_off is False):
-    sys.exit("meta.json lbfgs_stale_check %r %r" % (m_on, m_off))
 n = s_on["lbfgs_stale_searches"]
 if not n > 0 or s_off["lbfgs_stale_searches"] != 0 or s_off["lbfgs_stale_checks"] != 0:
     sys.exit("stale searches %d (on), %d (off)" % (n, s_off["lbfgs_stale_searches"]))
@@ -129,30 +130,28 @@ print("stale check: %d of %d checks ended their search, %d evaluations against %
       % (n, s_on["lbfgs_stale_checks"], s_on["lbfgs_evaluations"], s_off["lbfgs_evaluations"]))
 PY
 # exact methods have no stale objective: the check is off for them
-ok python3 -c "import json,sys; sys.exit(json.load(open('$T/type1-exact-lbfgs/meta.json'))['options']['lbfgs_stale_check'] is not False)"
+ok test "$(meta_option "$T/type1-exact-lbfgs" lbfgs_stale_check)" = false
 
 # the line-search cap by method (10 inexact Chebyshev, 40 otherwise) and by option
-lsc() { python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["options"]["lbfgs_linesearch"])' "$1/meta.json"; }
-ok test "$(lsc "$T/type2-inexact-lbfgs")" = 10
-ok test "$(lsc "$T/type1-exact-lbfgs")" = 40
-ok test "$(lsc "$T/type1-inexact-lbfgs")" = 40
+ok test "$(meta_option "$T/type2-inexact-lbfgs" lbfgs_linesearch)" = 10
+ok test "$(meta_option "$T/type1-exact-lbfgs" lbfgs_linesearch)" = 40
+ok test "$(meta_option "$T/type1-inexact-lbfgs" lbfgs_linesearch)" = 40
 "$ED" fit "$T/c4" --method type2-inexact --lbfgs --lbfgs-linesearch 3 --iters 30 --P 5 \
     -o "$T/ls3" -q
 ok test $? -eq 0
 ok check_run "$T/ls3" 20
-ok test "$(lsc "$T/ls3")" = 3
+ok test "$(meta_option "$T/ls3" lbfgs_linesearch)" = 3
 
 # the L-BFGS trial step cap: 0.1 max|k| by default under an inexact Chebyshev
 # forward, none otherwise; with --lbfgs-max-dk 0.01 one iteration changes no
 # k by more than 0.01 max|k0|, and without the cap the same iteration does
-mdk() { python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["options"]["lbfgs_max_dk"])' "$1/meta.json"; }
-ok test "$(mdk "$T/type2-inexact-lbfgs")" = 0.1
-ok test "$(mdk "$T/type1-exact-lbfgs")" = 0.0
+ok test "$(meta_option "$T/type2-inexact-lbfgs" lbfgs_max_dk)" = 0.1
+ok test "$(meta_option "$T/type1-exact-lbfgs" lbfgs_max_dk)" = 0.0
 for cap in 0.01 0; do
     "$ED" fit "$T/c4" --method type2-inexact --lbfgs --lbfgs-max-dk $cap --iters 1 -o "$T/dk$cap" -q
     ok test $? -eq 0
 done
-ok test "$(mdk "$T/dk0.01")" = 0.01
+ok test "$(meta_option "$T/dk0.01" lbfgs_max_dk)" = 0.01
 dk() { # largest |k - k0| / max|k0| of run $1
     python3 - "$T/c4/problem.json" "$1/k.txt" <<'PY'
 import json, sys
