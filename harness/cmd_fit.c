@@ -52,6 +52,10 @@ static void help(void)
         "                      forward at k as the new state and retry (default on)\n"
         "  --cap-regrow on|off inexact gradient descent: each watchdog pass doubles the\n"
         "                      step cap that a long-range backtrack left (default on)\n"
+        "  --grad-check on|off inexact methods: at each watchdog check, also the exact\n"
+        "                      gradient, and the inexact one's relative error in the\n"
+        "                      grad_err column (default on; not with --exact-solver\n"
+        "                      chebyshev; same iterates)\n"
         "  --gamma G|auto      looseness of the inexact Armijo condition, eq. 12 (default auto)\n"
         "  --iters N           outer iteration budget (default 200; unlimited when only\n"
         "                      --time-limit is given)\n"
@@ -106,7 +110,7 @@ int cmd_fit(int argc, char **argv)
     const char *dir = NULL, *out = NULL, *mname = NULL, *fwd = NULL, *adj = NULL, *upd = NULL;
     const char *eta = NULL, *gamma = NULL, *kfile = NULL;
     int dual_step = -1, ls_refresh = -1, cap_regrow = -1; /* -1: the method's default */
-    int lazy_gradient = -1, stale_check = -1;
+    int lazy_gradient = -1, stale_check = -1, grad_check = -1;
     int lbfgs = 0, force = 0;
     const char *device = NULL, *precision = NULL, *exact_solver = NULL;
     int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1, lbfgs_ls = -1;
@@ -131,6 +135,7 @@ int cmd_fit(int argc, char **argv)
             ed_arg_str(&a, "--eta", &eta) || ed_arg_onoff(&a, "--dual-step", &dual_step) ||
             ed_arg_onoff(&a, "--ls-refresh", &ls_refresh) ||
             ed_arg_onoff(&a, "--cap-regrow", &cap_regrow) ||
+            ed_arg_onoff(&a, "--grad-check", &grad_check) ||
             ed_arg_onoff(&a, "--lbfgs-lazy-gradient", &lazy_gradient) ||
             ed_arg_onoff(&a, "--lbfgs-stale-check", &stale_check) ||
             ed_arg_double(&a, "--dual-ratio", &dual_ratio, 1, 100) ||
@@ -248,6 +253,8 @@ int cmd_fit(int argc, char **argv)
         o.lbfgs_lazy_gradient = lazy_gradient;
     if (stale_check >= 0)
         o.lbfgs_stale_check = stale_check;
+    if (grad_check >= 0)
+        o.grad_check = grad_check;
     if (dual_ratio > 0)
         o.dual_ratio = dual_ratio;
     if (gamma) {

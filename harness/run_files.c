@@ -20,7 +20,7 @@
 char *openblas_get_config(void);
 
 static const char *csv_header = "iter,time_s,obj_inexact,obj_exact,grad_norm,step,step_up,A,B,eta,"
-                                "backtracks,k_rel_err,forward_s,adjoint_s,event,tau3\n";
+                                "backtracks,k_rel_err,forward_s,adjoint_s,event,tau3,grad_err\n";
 
 int ed_run_open(ed_run_files *rf, const char *dir_arg, int replace, ed_err *err)
 {
@@ -102,6 +102,8 @@ int ed_run_row(ed_run_files *rf, const ed_fit_row *r)
     num(m, r->adjoint_s, "%.6f");
     fprintf(m, ",%s,", r->event);
     num(m, r->tau3, "%.6e");
+    fputc(',', m);
+    num(m, r->grad_err, "%.6e");
     fputc('\n', m);
     fclose(m);
     fputs(buf, f);
@@ -263,6 +265,7 @@ int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method
     json_object_set_new(op, "lbfgs_max_dk", json_real(ed_fit_lbfgs_max_dk(o)));
     json_object_set_new(op, "lbfgs_lazy_gradient", json_boolean(o->lbfgs_lazy_gradient));
     json_object_set_new(op, "lbfgs_stale_check", json_boolean(ed_fit_lbfgs_stale_check(o)));
+    json_object_set_new(op, "grad_check", json_boolean(ed_fit_grad_check(o)));
     json_object_set_new(op, "device", json_string(o->device_gpu ? "gpu" : "cpu"));
     json_object_set_new(op, "precision", json_string(o->gpu_float ? "float" : "double"));
     json_object_set_new(root, "options", op);

@@ -49,6 +49,7 @@ ed_fit_opts ed_fit_defaults(const ed_method *m)
     o.lbfgs_max_dk = -1;
     o.lbfgs_lazy_gradient = 1;
     o.lbfgs_stale_check = 1;
+    o.grad_check = 1;
     o.seed = 1;
     o.sqp = ed_sqp_defaults();
     return o;
@@ -99,6 +100,8 @@ int fit_emit_row(ed_fit_run *R, int it, double obj_inexact, double obj_exact, co
     row.forward_s = fs->fwd_s;
     row.adjoint_s = fs->adj_s;
     row.tau3 = fs->reg.tau3;
+    row.grad_err = R->grad_err;
+    R->grad_err = NAN;
     snprintf(row.event, sizeof row.event, "%s", event ? event : "");
     if (R->have_pending)
         write_row(R, &R->pending);
@@ -189,6 +192,40 @@ void fit_pending_event(ed_fit_run *R, const char *event)
     snprintf(R->pending.event + l, sizeof R->pending.event - l, "%s%s", l ? ";" : "", event);
 }
 
+int ed_fit_grad_check(const ed_fit_opts *o)
+{
+    return o->grad_check && !o->exact && !o->exact_chebyshev && o->update != ED_UPD_SQP;
+}
+
+int fit_exact_check(ed_fit_run *R, const double *k, const double *g, double *C, double *m,
+                    ed_err *err)
+{
+    ed_fit_state *fs = &R->fs;
+    if (!R->g_exact)
+        return fs_exact_objective(fs, k, C, m, err);
+    int rc = fs_exact_objective_grad(fs, k, C, m, R->g_exact, err);
+    if (rc < 0) {
+        /* the check must not fail where the watchdog alone would not */
+        ed_log(1, "  watchdog: no exact gradient (%s); objective only", err->msg);
+        return fs_exact_objective(fs, k, C, m, err);
+    }
+    if (rc)
+        return 0;
+    double e2 = 0, n2 = 0;
+    for (int t = 0; t < fs->nt; t++) {
+        double d = g[t] - R->g_exact[t];
+        e2 += d * d;
+        n2 += R->g_exact[t] * R->g_exact[t];
+    }
+    R->grad_err = n2 > 0 ? sqrt(e2 / n2) : NAN;
+    /* ex.forward_s, ex.adjoint_s: summed over the samples' solves */
+    ed_log(1,
+           "  watchdog: inexact gradient error %.3g (|g_exact| %.3e; solves: Newton %.3g s, exact "
+           "adjoint %.3g s)",
+           R->grad_err, sqrt(n2), fs->ex.forward_s, fs->ex.adjoint_s);
+    return 0;
+}
+
 void fit_mark_verified(ed_fit_run *R, const double *k, double m)
 {
     memcpy(R->k_best, k, sizeof(double) * (size_t)R->fs.nt);
@@ -207,6 +244,7 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     R.err = err;
     R.k = k;
     R.gamma = o->gamma;
+    R.grad_err = NAN;
     int nt = sys->mesh->nt;
     if (o->iters <= 0 && !(o->time_limit > 0))
         return ed_errf(err, "fit: the budget is zero (give --iters N > 0 or --time-limit S > 0)");
@@ -215,10 +253,13 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     R.g = calloc((size_t)nt, sizeof(double));
     R.kt = calloc((size_t)nt, sizeof(double));
     R.k_best = calloc((size_t)nt, sizeof(double));
-    if (!R.g || !R.kt || !R.k_best) {
+    if (ed_fit_grad_check(o))
+        R.g_exact = calloc((size_t)nt, sizeof(double));
+    if (!R.g || !R.kt || !R.k_best || (ed_fit_grad_check(o) && !R.g_exact)) {
         free(R.g);
         free(R.kt);
         free(R.k_best);
+        free(R.g_exact);
         return ed_errf(err, "out of memory");
     }
     R.t_start = ed_now();
@@ -286,5 +327,6 @@ out:
     free(R.g);
     free(R.kt);
     free(R.k_best);
+    free(R.g_exact);
     return rc;
 }

@@ -35,6 +35,8 @@ typedef struct {
                           state (the objective refresh of fit_gd.c) */
     int cap_regrow;    /* inexact gradient descent: each watchdog pass doubles the step
                           cap that a long-range backtrack left (fit_gd.c) */
+    int grad_check;    /* inexact methods: at each watchdog check, also the exact
+                          gradient, and the inexact one's relative error (grad_err) */
     int iters;         /* outer iteration budget */
     double time_limit; /* seconds, 0: none */
     double target;     /* stop when the exact objective is <= target (0: off) */
@@ -71,6 +73,10 @@ int ed_fit_ls_refresh(const ed_fit_opts *o);
 /* Whether the step-cap regrow (fit_gd.c) is in effect: gradient descent of an
  * inexact method with cap_regrow on. */
 int ed_fit_cap_regrow(const ed_fit_opts *o);
+/* Whether the watchdog also measures the inexact gradient's error: an
+ * inexact method with grad_check on whose exact solver is Newton (the
+ * exact adjoint reuses its factor). */
+int ed_fit_grad_check(const ed_fit_opts *o);
 /* The L-BFGS line search's evaluation cap that these options give. */
 int ed_fit_lbfgs_linesearch(const ed_fit_opts *o);
 /* The L-BFGS trial step cap (a fraction of max|k|, 0: none) they give. */
@@ -89,6 +95,7 @@ typedef struct {
     double k_rel_err, forward_s, adjoint_s;
     char event[64];
     double tau3;
+    double grad_err; /* |g - g_exact| / |g_exact| at a watchdog check, else NaN */
 } ed_fit_row;
 
 typedef struct {

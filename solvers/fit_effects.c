@@ -275,7 +275,7 @@ static int joint_progress(void *inst, const lbfgsfloatval_t *z, const lbfgsfloat
     r.obj_inexact = r.obj_exact = fx;
     r.grad_norm = gnorm;
     r.step = r.step_up = step;
-    r.eta = NAN;
+    r.eta = r.grad_err = NAN; /* exact solves: no gradient check */
     r.backtracks = ls > 0 ? ls - 1 : 0;
     r.k_rel_err = k_rel_err(z, c->k_true, c->nt);
     r.forward_s = r.adjoint_s = NAN;
@@ -353,7 +353,7 @@ static int joint_lbfgs(const ed_dataset *declared, ed_effect *fx, int nfx, const
     memset(&r0, 0, sizeof r0);
     r0.obj_inexact = r0.obj_exact = c.C0;
     r0.k_rel_err = res->k_rel_err_initial;
-    r0.eta = r0.forward_s = r0.adjoint_s = r0.grad_norm = NAN;
+    r0.eta = r0.forward_s = r0.adjoint_s = r0.grad_norm = r0.grad_err = NAN;
     r0.tau3 = declared->reg.tau3;
     snprintf(r0.event, sizeof r0.event, "start (joint L-BFGS over k and theta)");
     if (cb && cb->row)

@@ -21,6 +21,8 @@ typedef struct {
     int stop_requested;
     double *k_best;     /* last point whose exact objective was verified (inexact runs) */
     double misfit_best; /* its exact misfit */
+    double *g_exact;    /* with ed_fit_grad_check: the exact gradient of the last check */
+    double grad_err;    /* its error, for the next row (NaN: none) */
 } ed_fit_run;
 
 /* The stale-objective test shared by gradient descent's objective refresh
@@ -30,6 +32,13 @@ typedef struct {
  * above the bound, so that rounding in an accurate C starts nothing. */
 #define ED_FIT_STALE_TRIALS 3
 #define ED_FIT_STALE_MARGIN 1e-6
+
+/* The watchdog's exact objective C (and misfit m) at k, as
+ * fs_exact_objective; with ed_fit_grad_check also the exact gradient, and
+ * the error of the inexact gradient g at k into R->grad_err, which the next
+ * row takes. */
+int fit_exact_check(ed_fit_run *R, const double *k, const double *g, double *C, double *m,
+                    ed_err *err);
 
 /* Records k as the last verified point with exact misfit m. */
 void fit_mark_verified(ed_fit_run *R, const double *k, double m);

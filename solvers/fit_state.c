@@ -696,8 +696,9 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
 
 /* The exact misfit summed over all samples (and ranks), into *m: Newton
  * (ed_eval_exact_run) or, with exact_chebyshev, Chebyshev to cheb_tol,
- * each from the accepted states (copied into fs->ex.x on the host). */
-static int exact_misfit(ed_fit_state *fs, const double *k, double *m, ed_err *err)
+ * each from the accepted states (copied into fs->ex.x on the host). With
+ * Newton and grad non-NULL, also the exact gradient with the dataset's tau. */
+static int exact_misfit(ed_fit_state *fs, const double *k, double *m, double *grad, ed_err *err)
 {
     if (!fs->gpu_ex)
         for (int j = 0; j < fs->J; j++)
@@ -705,7 +706,7 @@ static int exact_misfit(ed_fit_state *fs, const double *k, double *m, ed_err *er
     if (!fs->o->exact_chebyshev) {
         fs->ex.nopt.tol = fs->o->newton_tol;
         double C;
-        int rc = ed_eval_exact_run(&fs->ex, k, &C, NULL, err);
+        int rc = ed_eval_exact_run(&fs->ex, k, &C, grad, err);
         fs->factor_fresh = 0;
         *m = fs->ex.misfit_total;
         return rc;
@@ -722,20 +723,33 @@ static int exact_misfit(ed_fit_state *fs, const double *k, double *m, ed_err *er
     return 0;
 }
 
-int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *misfit, ed_err *err)
+int fs_exact_objective_grad(ed_fit_state *fs, const double *k, double *C, double *misfit,
+                            double *grad, ed_err *err)
 {
     if (fs_sync_x(fs, err))
         return -1;
+    int with_grad = grad && !fs->o->exact_chebyshev;
     double t0 = ed_now(), m;
-    int rc = exact_misfit(fs, k, &m, err);
-    fs->fwd_s += ed_now() - t0;
+    int rc = exact_misfit(fs, k, &m, with_grad ? grad : NULL, err);
+    fs->fwd_s += ed_now() - t0; /* the check's exact adjoint included */
     if (rc)
         return -1;
     /* ed_eval_exact_run uses the dataset's tau; use the current one */
-    *C = m + ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k, NULL);
+    const ed_dataset *ds = fs->sys->ds;
+    *C = m + ed_regularizer(fs->sys->mesh, &fs->reg, ds->kmin, ds->kmax, k, NULL);
     if (misfit)
         *misfit = m;
+    if (!with_grad)
+        return grad ? 1 : 0;
+    ed_reg minus = {-ds->reg.tau1, -ds->reg.tau2, -ds->reg.tau3};
+    ed_regularizer(fs->sys->mesh, &minus, ds->kmin, ds->kmax, k, grad);
+    ed_regularizer(fs->sys->mesh, &fs->reg, ds->kmin, ds->kmax, k, grad);
     return 0;
+}
+
+int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *misfit, ed_err *err)
+{
+    return fs_exact_objective_grad(fs, k, C, misfit, NULL, err);
 }
 
 double fs_k_rel_err(const ed_fit_state *fs, const double *k)

@@ -61,6 +61,12 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err);
  * exact_chebyshev Chebyshev to cheb_tol; the accepted states are not
  * changed). Returns the misfit part in *misfit when non-NULL. */
 int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *misfit, ed_err *err);
+/* The same, and with Newton as the exact solver also the exact gradient
+ * (eqs. 4-7: one more solve per sample with Newton's last factor), with the
+ * current tau3, into grad (nt). Returns 1 (C and misfit set, grad not) when
+ * the exact solver is Chebyshev. */
+int fs_exact_objective_grad(ed_fit_state *fs, const double *k, double *C, double *misfit,
+                            double *grad, ed_err *err);
 
 double fs_k_rel_err(const ed_fit_state *fs, const double *k);
 double fs_residual_norm(const ed_fit_state *fs); /* sqrt(sum |Sx - y|^2) of the accepted state */

@@ -62,10 +62,12 @@ meta_option() { # meta_option RUN NAME: meta.json's options.NAME, as JSON (true,
     python3 -c 'import json,sys; print(json.dumps(json.load(open(sys.argv[1] + "/meta.json"))["options"][sys.argv[2]]))' "$1" "$2"
 }
 same_iterates() { # same_iterates RUN RUN...: every non-timing column of iterations.csv equal
+    # (and not the columns named in $SAME_SKIP)
     python3 - "$@" <<'PY'
-import csv, sys
+import csv, os, sys
+skip = ("time_s", "forward_s", "adjoint_s") + tuple(os.environ.get("SAME_SKIP", "").split())
 def rows(d):
-    return [{c: v for c, v in r.items() if c not in ("time_s", "forward_s", "adjoint_s")}
+    return [{c: v for c, v in r.items() if c not in skip}
             for r in csv.DictReader(open(d + "/iterations.csv"))]
 first = rows(sys.argv[1])
 for d in sys.argv[2:]:
@@ -131,6 +133,77 @@ print("stale check: %d of %d checks ended their search, %d evaluations against %
 PY
 # exact methods have no stale objective: the check is off for them
 ok test "$(meta_option "$T/type1-exact-lbfgs" lbfgs_stale_check)" = false
+
+# The watchdog's gradient check: at each watchdog check also the exact
+# gradient (eqs. 4-7), and the inexact gradient's relative error in
+# grad_err. It changes no iterate: off gives the same rows but grad_err,
+# the same k, and an empty grad_err. On, grad_err is filled at exactly the
+# rows of a watchdog check, also those of a check that L-BFGS's restart runs
+# at once after a failed line search (sooner than P). And it measures the
+# inexact gradient: with
+# A = B = 8 the Chebyshev solves leave errors above 5% at every check;
+# with A = B = 2000 they have converged and the error is below 1e-6, also
+# under tau3 continuation (the exact gradient carries the current tau3, not
+# the dataset's: without that correction it is off by the tau3 change).
+for mu in type2-inexact:gd type2-inexact:lbfgs type1-inexact:gd type3-inexact:gd; do
+    m=${mu%:*} u=${mu#*:}
+    for v in on off; do
+        "$ED" fit "$T/c4" --method $m --update $u --A 16 --B 16 --P 3 --iters 25 \
+            --grad-check $v -o "$T/gc-$m-$u-$v" -q
+        ok test $? -eq 0
+    done
+    SAME_SKIP=grad_err ok same_iterates "$T/gc-$m-$u-on" "$T/gc-$m-$u-off"
+    ok cmp -s "$T/gc-$m-$u-on/k.txt" "$T/gc-$m-$u-off/k.txt"
+    ok test "$(meta_option "$T/gc-$m-$u-on" grad_check)" = true
+    ok test "$(meta_option "$T/gc-$m-$u-off" grad_check)" = false
+    ok python3 - "$T/gc-$m-$u-on" "$T/gc-$m-$u-off" "$u" <<'PY'
+import csv, sys
+on, off = (list(csv.DictReader(open(d + "/iterations.csv"))) for d in sys.argv[1:3])
+checks = [r for r in on if "watchdog" in r["event"]]
+filled = [r for r in on if r["grad_err"] != ""]
+if not checks or filled != checks:
+    sys.exit("grad_err at iterations %s, watchdog checks at %s"
+             % ([r["iter"] for r in filled], [r["iter"] for r in checks]))
+if any(r["grad_err"] != "" for r in off):
+    sys.exit("grad_err filled with --grad-check off")
+its = [int(r["iter"]) for r in checks]
+early = [b for a, b in zip(its, its[1:]) if b - a < 3]
+if sys.argv[3] == "lbfgs" and not early:
+    sys.exit("no check sooner than P after a failed line search: %s" % its)
+print("%s: grad_err at the %d watchdog checks (%d sooner than P), from %.3g to %.3g; same iterates off"
+      % (sys.argv[1].split("/")[-1], len(checks), len(early), min(float(r["grad_err"]) for r in checks),
+         max(float(r["grad_err"]) for r in checks)))
+PY
+done
+grad_errs() { # grad_errs RUN LO HI [TAU3S]: every row has LO < grad_err < HI (and >= TAU3S tau3 values)
+    python3 - "$@" <<'PY'
+import csv, sys
+run, lo, hi = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+rows = list(csv.DictReader(open(run + "/iterations.csv")))[1:]
+if any(r["grad_err"] == "" for r in rows):
+    sys.exit("%s: rows without grad_err at iterations %s" % (run, [r["iter"] for r in rows if r["grad_err"] == ""]))
+e = [float(r["grad_err"]) for r in rows]
+if not (e and all(lo < x < hi for x in e)):
+    sys.exit("%s: grad_err %s not within (%g, %g)" % (run, e, lo, hi))
+tau = {r["tau3"] for r in rows}
+if len(sys.argv) > 4 and len(tau) < int(sys.argv[4]):
+    sys.exit("%s: only tau3 %s" % (run, tau))
+print("%s: grad_err %.3g to %.3g over %d rows, %d tau3 values" % (run.split("/")[-1], min(e), max(e), len(e), len(tau)))
+PY
+}
+"$ED" fit "$T/c4" --method type2-inexact --A 8 --B 8 --P 1 --iters 6 -o "$T/gc-a8" -q
+ok grad_errs "$T/gc-a8" 0.05 1e9
+"$ED" fit "$T/c4" --method type2-inexact --A 2000 --B 2000 --P 1 --iters 6 -o "$T/gc-a2000" -q
+ok grad_errs "$T/gc-a2000" -1 1e-6
+"$ED" fit "$T/c4" --method type2-inexact --A 2000 --B 2000 --P 1 --iters 6 --tau3-start 1000 \
+    --tau3-every 2 -o "$T/gc-tau3" -q
+ok grad_errs "$T/gc-tau3" -1 1e-6 3
+ok test "$(meta_option "$T/type1-exact" grad_check)" = false
+"$ED" fit "$T/c4" --method type2-inexact --exact-solver chebyshev --P 1 --iters 3 -o "$T/gc-cheb" -q
+ok test $? -eq 0
+ok test "$(meta_option "$T/gc-cheb" grad_check)" = false
+ok test "$(awk -F, 'NR > 1 && $17 != ""' "$T/gc-cheb/iterations.csv" | wc -l)" -eq 0
+ok test "$(awk -F, 'NR > 1 && $4 != ""' "$T/gc-cheb/iterations.csv" | wc -l)" -gt 1
 
 # the line-search cap by method (10 inexact Chebyshev, 40 otherwise) and by option
 ok test "$(meta_option "$T/type2-inexact-lbfgs" lbfgs_linesearch)" = 10

@@ -56,10 +56,10 @@ for k in sys.argv[2].split("."):
 print("" if v is None else v)' "$1" "$2" 2>/dev/null
 }
 header_ok() { # the standard columns, in order
-    [ "$(head -n 1 "$1")" = "iter,time_s,obj_inexact,obj_exact,grad_norm,step,step_up,A,B,eta,backtracks,k_rel_err,forward_s,adjoint_s,event,tau3" ]
+    [ "$(head -n 1 "$1")" = "iter,time_s,obj_inexact,obj_exact,grad_norm,step,step_up,A,B,eta,backtracks,k_rel_err,forward_s,adjoint_s,event,tau3,grad_err" ]
 }
-rows_ok() { # every row has 16 fields and iter counts 0, 1, 2, ...
-    awk -F, 'NR > 1 { if (NF != 16 || $1 != NR - 2) bad = 1; n++ } END { exit (bad || n < 2) }' "$1"
+rows_ok() { # every row has 17 fields and iter counts 0, 1, 2, ...
+    awk -F, 'NR > 1 { if (NF != 17 || $1 != NR - 2) bad = 1; n++ } END { exit (bad || n < 2) }' "$1"
 }
 last_exact() { # the last row has obj_exact and "end" in its event
     tail -n 1 "$1" | awk -F, '{ exit !($4 != "" && $15 ~ /end/) }'
@@ -82,7 +82,7 @@ if "$EDBENCH" fit "$W/cube" --method sqp-ipopt --iters 200 --P 5 -o "$R" >"$W/ex
     ok "fit --method sqp-ipopt"
     check "exact: stop_reason Solve_Succeeded" [ "$(jget "$R/summary.json" stop_reason)" = "Solve_Succeeded" ]
     check "exact: iterations.csv standard header" header_ok "$R/iterations.csv"
-    check "exact: one row per Ipopt iteration, 16 fields" rows_ok "$R/iterations.csv"
+    check "exact: one row per Ipopt iteration, 17 fields" rows_ok "$R/iterations.csv"
     check "exact: last row has the exact objective" last_exact "$R/iterations.csv"
     check "exact: rows carry Ipopt's constraint violation" grep -q "inf_pr=" "$R/iterations.csv"
     c0=$(jget "$R/summary.json" obj_exact_initial)

@@ -193,7 +193,7 @@ int fit_gd(ed_fit_run *R)
             /* watchdog: exact objective every P iterations (or now, above) */
             const char *tag = stale ? "objective-refresh;" : "";
             double m;
-            if (fs_exact_objective(fs, k, &obj_exact, &m, err))
+            if (fit_exact_check(R, k, g, &obj_exact, &m, err))
                 goto fail;
             double C_ck = misfit_ck + fit_reg(R, k_ck);
             if (obj_exact < C_ck) {

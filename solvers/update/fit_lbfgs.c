@@ -283,7 +283,7 @@ static double watchdog_check(lbfgs_ctx *c, char *event, size_t len)
     ed_fit_state *fs = &R->fs;
     double m, Ce;
     ed_err e;
-    int ok = fs_exact_objective(fs, R->k, &Ce, &m, &e) == 0;
+    int ok = fit_exact_check(R, R->k, R->g, &Ce, &m, &e) == 0;
     if (ok && Ce < c->misfit_wd + fit_reg(R, c->k_wd)) {
         R->res->watchdog_passes++;
         snprintf(event, len, "watchdog-pass");
@@ -452,6 +452,8 @@ int fit_lbfgs(ed_fit_run *R)
              * a whole failed line search. */
             char ev[32];
             R->pending.obj_exact = watchdog_check(&c, ev, sizeof ev);
+            R->pending.grad_err = R->grad_err; /* the check is this row's */
+            R->grad_err = NAN;
             fit_pending_event(R, ev);
         }
         if (c.watchdog_failed || (!o->exact && !progress_made && ++stalls >= 2)) {
