@@ -32,6 +32,19 @@ double ed_marker_rel_mismatch(const ed_sample *s, const double *x)
     return den > 0 ? sqrt(num / den) : sqrt(num);
 }
 
+double ed_rel_l2_dist(const double *a, const double *ref, int n, double *ref_norm)
+{
+    double num = 0, den = 0;
+    for (int i = 0; i < n; i++) {
+        double d = a[i] - ref[i];
+        num += d * d;
+        den += ref[i] * ref[i];
+    }
+    if (ref_norm)
+        *ref_norm = sqrt(den);
+    return den > 0 ? sqrt(num / den) : NAN;
+}
+
 double ed_regularizer(const ed_mesh *m, const ed_reg *reg, double kmin, double kmax,
                       const double *k, double *grad)
 {

@@ -11,6 +11,10 @@ double ed_misfit(const ed_sample *s, int nv, const double *x, double *r);
 /* |S x - y| / |y|. */
 double ed_marker_rel_mismatch(const ed_sample *s, const double *x);
 
+/* |a - ref| / |ref| over n values (k_rel_err, grad_err); NaN if ref is 0.
+ * ref_norm, when non-NULL, receives |ref|. */
+double ed_rel_l2_dist(const double *a, const double *ref, int n, double *ref_norm);
+
 /* R(k); grad (nt) gets dR/dk added when non-NULL. */
 double ed_regularizer(const ed_mesh *m, const ed_reg *reg, double kmin, double kmax,
                       const double *k, double *grad);

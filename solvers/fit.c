@@ -211,18 +211,13 @@ int fit_exact_check(ed_fit_run *R, const double *k, const double *g, double *C, 
     }
     if (rc)
         return 0;
-    double e2 = 0, n2 = 0;
-    for (int t = 0; t < fs->nt; t++) {
-        double d = g[t] - R->g_exact[t];
-        e2 += d * d;
-        n2 += R->g_exact[t] * R->g_exact[t];
-    }
-    R->grad_err = n2 > 0 ? sqrt(e2 / n2) : NAN;
+    double gn;
+    R->grad_err = ed_rel_l2_dist(g, R->g_exact, fs->nt, &gn);
     /* ex.forward_s, ex.adjoint_s: summed over the samples' solves */
     ed_log(1,
            "  watchdog: inexact gradient error %.3g (|g_exact| %.3e; solves: Newton %.3g s, exact "
            "adjoint %.3g s)",
-           R->grad_err, sqrt(n2), fs->ex.forward_s, fs->ex.adjoint_s);
+           R->grad_err, gn, fs->ex.forward_s, fs->ex.adjoint_s);
     return 0;
 }
 
@@ -253,9 +248,10 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     R.g = calloc((size_t)nt, sizeof(double));
     R.kt = calloc((size_t)nt, sizeof(double));
     R.k_best = calloc((size_t)nt, sizeof(double));
-    if (ed_fit_grad_check(o))
+    int grad_check = ed_fit_grad_check(o);
+    if (grad_check)
         R.g_exact = calloc((size_t)nt, sizeof(double));
-    if (!R.g || !R.kt || !R.k_best || (ed_fit_grad_check(o) && !R.g_exact)) {
+    if (!R.g || !R.kt || !R.k_best || (grad_check && !R.g_exact)) {
         free(R.g);
         free(R.kt);
         free(R.k_best);

@@ -10,6 +10,7 @@
 #include "effect_model.h"
 #include "eval_exact.h"
 #include "log.h"
+#include "objective.h"
 
 typedef struct {
     const ed_fit_callbacks *cb;
@@ -191,14 +192,7 @@ typedef struct {
 
 static double k_rel_err(const double *k, const double *kt, int nt)
 {
-    if (!kt)
-        return NAN;
-    double a = 0, b = 0;
-    for (int t = 0; t < nt; t++) {
-        a += (k[t] - kt[t]) * (k[t] - kt[t]);
-        b += kt[t] * kt[t];
-    }
-    return sqrt(a / b);
+    return kt ? ed_rel_l2_dist(k, kt, nt, NULL) : NAN;
 }
 
 static void set_theta(joint_ctx *c, const double *z)

@@ -741,9 +741,10 @@ int fs_exact_objective_grad(ed_fit_state *fs, const double *k, double *C, double
         *misfit = m;
     if (!with_grad)
         return grad ? 1 : 0;
-    ed_reg minus = {-ds->reg.tau1, -ds->reg.tau2, -ds->reg.tau3};
-    ed_regularizer(fs->sys->mesh, &minus, ds->kmin, ds->kmax, k, grad);
-    ed_regularizer(fs->sys->mesh, &fs->reg, ds->kmin, ds->kmax, k, grad);
+    /* R is linear in tau: move grad's R part from the dataset's tau to fs->reg */
+    ed_reg diff = {fs->reg.tau1 - ds->reg.tau1, fs->reg.tau2 - ds->reg.tau2,
+                   fs->reg.tau3 - ds->reg.tau3};
+    ed_regularizer(fs->sys->mesh, &diff, ds->kmin, ds->kmax, k, grad);
     return 0;
 }
 
@@ -754,15 +755,7 @@ int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *mis
 
 double fs_k_rel_err(const ed_fit_state *fs, const double *k)
 {
-    if (!fs->k_true)
-        return NAN;
-    double num = 0, den = 0;
-    for (int t = 0; t < fs->nt; t++) {
-        double d = k[t] - fs->k_true[t];
-        num += d * d;
-        den += fs->k_true[t] * fs->k_true[t];
-    }
-    return sqrt(num / den);
+    return fs->k_true ? ed_rel_l2_dist(k, fs->k_true, fs->nt, NULL) : NAN;
 }
 
 int fs_checkpoint_alloc(ed_fit_checkpoint *c, ed_fit_state *fs, ed_err *err)
