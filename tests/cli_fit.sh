@@ -245,6 +245,30 @@ import csv,sys
 r=list(csv.DictReader(open('$T/starved/iterations.csv')))
 sys.exit(0 if any('backtrack' in x['event'] for x in r) and max(int(x['A']) for x in r) > 2 else 1)"
 
+# The redo after a long-range backtrack starts with a forward at the
+# checkpoint's k with the doubled A, so that its objective and first
+# direction are not those of the checkpoint's unconverged state. From
+# A = B = 4 (P = 2) the watchdog grows A a few times and then passes again;
+# taken from the saved state, the redo's direction rose the exact objective
+# at every check while A doubled to its cap (16384): 6.3x lower after 80
+# iterations, 38 backtracks in a row. With the forward: 60x, A = 32.
+"$ED" fit "$T/c4" --method type2-inexact --A 4 --B 4 --P 2 --iters 80 -o "$T/redo" -q
+ok test $? -eq 0
+ok check_run "$T/redo" 30
+ok python3 - "$T/redo" <<'PY'
+import csv, sys
+rows = list(csv.DictReader(open(sys.argv[1] + "/iterations.csv")))
+checks = [r["event"] for r in rows if "watchdog" in r["event"]]
+run = longest = 0
+for e in checks:
+    run = run + 1 if "backtrack" in e else 0
+    longest = max(longest, run)
+A = max(int(r["A"]) for r in rows)
+if longest > 3 or A > 256:
+    sys.exit("redo: %d watchdog backtracks in a row, A up to %d" % (longest, A))
+print("redo: at most %d backtracks in a row, A up to %d, %d checks" % (longest, A, len(checks)))
+PY
+
 # objective refresh (fit_gd.c): at A = B = 16 some line searches find the
 # inexact objective at k itself too low, and take a forward at that same k
 # instead. The run stopped at the first refresh ends at the same k as the

@@ -229,6 +229,20 @@ int fit_gd(ed_fit_run *R)
             memcpy(k, k_ck, sizeof(double) * (size_t)nt);
             fs->A = fs->A * 2 > o->A_max ? o->A_max : fs->A * 2;
             fs->B = fs->B * 2 > o->B_max ? o->B_max : fs->B * 2;
+            /* The checkpoint's state is the one that its A left, which may
+             * be far from converged; the redo's objective and first
+             * direction come from a forward at k_ck with the new A. (Taken
+             * straight from the saved state, the direction can be one of
+             * ascent: on the res-4 cube from A = B = 4 the redo's steps
+             * rose the exact objective at every check, while A doubled to
+             * its cap.) */
+            double C_ck;
+            if (fs_forward_trial(fs, k, &C_ck, err))
+                goto fail;
+            if (isfinite(C_ck))
+                fs_accept(fs);
+            else
+                fs_checkpoint_restore(&ck, fs); /* the saved state, as before */
             /* the redo's first direction, with the new B */
             if (fs_gradient(fs, k, g, err) < 0)
                 goto fail;
