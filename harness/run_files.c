@@ -262,6 +262,8 @@ int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method
     json_object_set_new(op, "tau3_every", json_integer(o->tau3_every));
     json_object_set_new(op, "lbfgs_m", json_integer(o->lbfgs_m));
     json_object_set_new(op, "lbfgs_linesearch", json_integer(ed_fit_lbfgs_linesearch(o)));
+    json_object_set_new(op, "lbfgs_linesearch_accurate",
+                        json_integer(ed_fit_lbfgs_linesearch_long(o)));
     json_object_set_new(op, "lbfgs_max_dk", json_real(ed_fit_lbfgs_max_dk(o)));
     json_object_set_new(op, "lbfgs_lazy_gradient", json_boolean(o->lbfgs_lazy_gradient));
     json_object_set_new(op, "lbfgs_stale_check", json_boolean(ed_fit_lbfgs_stale_check(o)));

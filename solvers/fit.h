@@ -79,6 +79,8 @@ int ed_fit_cap_regrow(const ed_fit_opts *o);
 int ed_fit_grad_check(const ed_fit_opts *o);
 /* The L-BFGS line search's evaluation cap that these options give. */
 int ed_fit_lbfgs_linesearch(const ed_fit_opts *o);
+/* The cap once a gradient check measured grad_err <= 0.1 (fit_lbfgs.c). */
+int ed_fit_lbfgs_linesearch_long(const ed_fit_opts *o);
 /* The L-BFGS trial step cap (a fraction of max|k|, 0: none) they give. */
 double ed_fit_lbfgs_max_dk(const ed_fit_opts *o);
 /* Whether the stale-objective check is in effect: L-BFGS under an inexact

@@ -136,8 +136,10 @@ ok test "$(meta_option "$T/type1-exact-lbfgs" lbfgs_stale_check)" = false
 
 # The watchdog's gradient check: at each watchdog check also the exact
 # gradient (eqs. 4-7), and the inexact gradient's relative error in
-# grad_err. It changes no iterate: off gives the same rows but grad_err,
-# the same k, and an empty grad_err. On, grad_err is filled at exactly the
+# grad_err. It changes no iterate (L-BFGS with a fixed line-search cap;
+# with the default cap an accurate check lengthens the searches, tested
+# below): off gives the same rows but grad_err, the same k, and an empty
+# grad_err. On, grad_err is filled at exactly the
 # rows of a watchdog check, also those of a check that L-BFGS's restart runs
 # at once after a failed line search (sooner than P). And it measures the
 # inexact gradient: with
@@ -146,10 +148,11 @@ ok test "$(meta_option "$T/type1-exact-lbfgs" lbfgs_stale_check)" = false
 # under tau3 continuation (the exact gradient carries the current tau3, not
 # the dataset's: without that correction it is off by the tau3 change).
 for mu in type2-inexact:gd type2-inexact:lbfgs type1-inexact:gd type3-inexact:gd; do
-    m=${mu%:*} u=${mu#*:}
+    m=${mu%:*} u=${mu#*:} cap=()
+    [ "$u" = lbfgs ] && cap=(--lbfgs-linesearch 10)
     for v in on off; do
         "$ED" fit "$T/c4" --method $m --update $u --A 16 --B 16 --P 3 --iters 25 \
-            --grad-check $v -o "$T/gc-$m-$u-$v" -q
+            --grad-check $v "${cap[@]}" -o "$T/gc-$m-$u-$v" -q
         ok test $? -eq 0
     done
     SAME_SKIP=grad_err ok same_iterates "$T/gc-$m-$u-on" "$T/gc-$m-$u-off"
@@ -214,6 +217,39 @@ ok test "$(meta_option "$T/type1-inexact-lbfgs" lbfgs_linesearch)" = 40
 ok test $? -eq 0
 ok check_run "$T/ls3" 20
 ok test "$(meta_option "$T/ls3" lbfgs_linesearch)" = 3
+ok test "$(meta_option "$T/ls3" lbfgs_linesearch_accurate)" = 3
+
+# The adaptive cap of inexact Chebyshev forwards: 10 evaluations per line
+# search until a gradient check measures grad_err <= 0.1, then 40. With
+# --lbfgs-max-dk 1e-4 every search needs more than 10 halvings from a
+# step of 0.1 max|k|. At A = B = 2000 (grad_err ~1e-15, checked every
+# iteration) the searches after the first check run up to 40 evaluations
+# and L-BFGS goes on without a restart; with the check off every search
+# stops at 10 (at most 9 backtracks in a row) and restarts.
+ok test "$(meta_option "$T/type2-inexact-lbfgs" lbfgs_linesearch_accurate)" = 40
+ok test "$(meta_option "$T/type1-exact-lbfgs" lbfgs_linesearch_accurate)" = 40
+for v in on off; do
+    "$ED" fit "$T/c4" --method type2-inexact --lbfgs --A 2000 --B 2000 --P 1 --iters 8 \
+        --lbfgs-max-dk 1e-4 --grad-check $v -o "$T/lsa-$v" -q
+    ok test $? -eq 0
+done
+ok test "$(meta_option "$T/lsa-off" lbfgs_linesearch_accurate)" = 10
+ok python3 - "$T/lsa-on" "$T/lsa-off" <<'PY'
+import csv, sys
+on, off = (list(csv.DictReader(open(r + "/iterations.csv"))) for r in sys.argv[1:3])
+def long_rows(rows):
+    return [int(r["iter"]) for r in rows if int(r["backtracks"]) >= 10]
+def restarts(rows):
+    return sum(r["event"].count("lbfgs-restart") for r in rows)
+if not long_rows(on) or min(long_rows(on)) < 2:
+    sys.exit("on: searches over 10 evaluations at %s (want some, after the first check)" % long_rows(on))
+if long_rows(off):
+    sys.exit("off: searches over 10 evaluations at %s" % long_rows(off))
+if restarts(on) > 1 or restarts(off) < 5:
+    sys.exit("restarts: %d on, %d off" % (restarts(on), restarts(off)))
+print("adaptive cap: %d searches over 10 evaluations, %d restart(s); off: %d restarts"
+      % (len(long_rows(on)), restarts(on), restarts(off)))
+PY
 
 # the L-BFGS trial step cap: 0.1 max|k| by default under an inexact Chebyshev
 # forward, none otherwise; with --lbfgs-max-dk 0.01 one iteration changes no

@@ -41,12 +41,24 @@ typedef struct {
      * of this line search is to be refused without a forward */
     int ls_rejects;
     int ls_hopeless;
+    /* evaluations of the current line search, and whether the last
+     * gradient check found the gradient accurate (see ls_cap) */
+    int ls_trials;
+    int grad_accurate;
 } lbfgs_ctx;
 
 /* The largest change of k in a step of an inexact Chebyshev forward, as a
  * fraction of max|k|: the first step of each (re)start (lbfgs_scale) and
  * the default cap of every trial point (step_too_long). */
 #define LBFGS_STEP_FRAC 0.1
+
+/* The gradient error (grad_err, ||g - g_exact|| / ||g_exact||) at or below
+ * which a gradient check lets the line searches that follow run to the long
+ * cap. At 0.1 the inexact direction is within 6 degrees of the exact one,
+ * so a search that finds no decrease in 10 halvings is no longer the
+ * gradient's error but the objective's curvature, which the exact method's
+ * searches meet too (up to 23 halvings from the small teddy's 63x point). */
+#define LBFGS_ACCURATE_GRAD 0.1
 
 /* The methods whose forward is A Chebyshev iterations (type2-inexact,
  * type3-inexact): the first-step scale and the short line search below
@@ -201,6 +213,17 @@ static int stale_check_due(lbfgs_ctx *c)
            ed_fit_lbfgs_linesearch(o) > ED_FIT_STALE_TRIALS;
 }
 
+/* The evaluations that the current line search may run forwards for: the
+ * long cap (ed_fit_lbfgs_linesearch_long, the one libLBFGS is given) after
+ * a gradient check that measured grad_err <= LBFGS_ACCURATE_GRAD, else the
+ * short one (ed_fit_lbfgs_linesearch). Past it a trial is refused without
+ * a forward, so that libLBFGS gives up at no cost. */
+static int ls_cap(const lbfgs_ctx *c)
+{
+    const ed_fit_opts *o = c->R->o;
+    return c->grad_accurate ? ed_fit_lbfgs_linesearch_long(o) : ed_fit_lbfgs_linesearch(o);
+}
+
 static void remember_accepted(lbfgs_ctx *c, double f, const double *k, const double *g, int n,
                               int from_start)
 {
@@ -208,6 +231,7 @@ static void remember_accepted(lbfgs_ctx *c, double f, const double *k, const dou
     c->acc_from_start = from_start;
     c->ls_rejects = 0;
     c->ls_hopeless = 0;
+    c->ls_trials = 0;
     c->f_acc = f;
     memcpy(c->k_acc, k, sizeof(double) * (size_t)n);
     memcpy(c->g_acc, g, sizeof(double) * (size_t)n);
@@ -230,6 +254,8 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
     }
     if (c->ls_hopeless)
         return rejected(g, n); /* stale_objective predicted that no step passes */
+    if (c->have_acc && ++c->ls_trials > ls_cap(c))
+        return rejected(g, n); /* the short search is over: libLBFGS gives up */
     R->res->lbfgs_evaluations++;
     for (int t = 0; t < n; t++)
         k[t] = c->scale * u[t];
@@ -284,6 +310,8 @@ static double watchdog_check(lbfgs_ctx *c, char *event, size_t len)
     double m, Ce;
     ed_err e;
     int ok = fit_exact_check(R, R->k, R->g, &Ce, &m, &e) == 0;
+    /* NaN (no check, or no exact gradient) counts as inaccurate */
+    c->grad_accurate = ok && R->grad_err <= LBFGS_ACCURATE_GRAD;
     if (ok && Ce < c->misfit_wd + fit_reg(R, c->k_wd)) {
         R->res->watchdog_passes++;
         snprintf(event, len, "watchdog-pass");
@@ -343,12 +371,28 @@ static int progress(void *inst, const lbfgsfloatval_t *u, const lbfgsfloatval_t 
  * in a few halvings is mostly the inner solves' error (the trial's
  * objective moves by more than t g.d): it stops after half the backtracks
  * and L-BFGS restarts, instead of paying 40 evaluations. Newton forwards
- * (type1-inexact) keep 40, as exact methods do. */
+ * (type1-inexact) keep 40, as exact methods do. This is the short cap; see
+ * ed_fit_lbfgs_linesearch_long for when the long one applies. */
 int ed_fit_lbfgs_linesearch(const ed_fit_opts *o)
 {
     if (o->lbfgs_linesearch > 0)
         return o->lbfgs_linesearch;
     return inexact_chebyshev(o) ? o->max_backtracks / 2 : o->max_backtracks + 20;
+}
+
+/* The cap after a gradient check that found the gradient accurate: the
+ * short cap of the start of a fit is for inexact gradients; where the
+ * gradient is accurate, a short search only restarts L-BFGS and throws its
+ * memory away (on the small teddy from the 63x point, type2-inexact
+ * --lbfgs restarted 8 times in 66 iterations at gradient errors of 5e-6 to
+ * 1e-2, while type1-exact --lbfgs needed up to 23 halvings). Adaptive only
+ * for the default cap of an inexact Chebyshev forward with the gradient
+ * check on; otherwise the same as ed_fit_lbfgs_linesearch. */
+int ed_fit_lbfgs_linesearch_long(const ed_fit_opts *o)
+{
+    if (o->lbfgs_linesearch > 0 || !inexact_chebyshev(o) || !ed_fit_grad_check(o))
+        return ed_fit_lbfgs_linesearch(o);
+    return o->max_backtracks + 20;
 }
 
 int ed_fit_lbfgs_stale_check(const ed_fit_opts *o)
@@ -409,7 +453,7 @@ int fit_lbfgs(ed_fit_run *R)
         lbfgs_parameter_init(&p);
         p.m = o->lbfgs_m;
         p.linesearch = LBFGS_LINESEARCH_BACKTRACKING_ARMIJO;
-        p.max_linesearch = ed_fit_lbfgs_linesearch(o);
+        p.max_linesearch = ed_fit_lbfgs_linesearch_long(o);
         p.ftol = o->armijo;
         /* R->g: the gradient at R->k (the last accepted point, or the
          * watchdog checkpoint after a long-range backtrack) */
@@ -474,6 +518,7 @@ int fit_lbfgs(ed_fit_run *R)
             fs->B = fs->B * 2 > o->B_max ? o->B_max : fs->B * 2;
             c.it_wd = c.it;
             stalls = 0;
+            c.grad_accurate = 0; /* the checkpoint's gradient came from smaller A and B */
             ed_log(1, "  watchdog: long-range backtrack at iteration %d; A=%d B=%d", c.it, fs->A,
                    fs->B);
             continue;
