@@ -52,7 +52,8 @@ typedef struct {
     int tau3_every;      /* ... and divide by 10 every tau3_every iterations */
     int lbfgs_m;
     int lbfgs_linesearch;    /* evaluations per L-BFGS line search; 0: by method
-                                (ed_fit_lbfgs_linesearch) */
+                                (ed_fit_lbfgs_linesearch and, after an accurate
+                                gradient check, ed_fit_lbfgs_linesearch_long) */
     double lbfgs_max_dk;     /* L-BFGS trial points change no k by more than this
                                 times max|k|; 0: no cap, < 0: by method
                                 (ed_fit_lbfgs_max_dk) */
@@ -77,7 +78,8 @@ int ed_fit_cap_regrow(const ed_fit_opts *o);
  * inexact method with grad_check on whose exact solver is Newton (the
  * exact adjoint reuses its factor). */
 int ed_fit_grad_check(const ed_fit_opts *o);
-/* The L-BFGS line search's evaluation cap that these options give. */
+/* The L-BFGS line search's evaluation cap that these options give (the
+ * short one of the adaptive cap, see ed_fit_lbfgs_linesearch_long). */
 int ed_fit_lbfgs_linesearch(const ed_fit_opts *o);
 /* The cap once a gradient check measured grad_err <= 0.1 (fit_lbfgs.c). */
 int ed_fit_lbfgs_linesearch_long(const ed_fit_opts *o);

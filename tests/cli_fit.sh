@@ -221,11 +221,14 @@ ok test "$(meta_option "$T/ls3" lbfgs_linesearch_accurate)" = 3
 
 # The adaptive cap of inexact Chebyshev forwards: 10 evaluations per line
 # search until a gradient check measures grad_err <= 0.1, then 40. With
-# --lbfgs-max-dk 1e-4 every search needs more than 10 halvings from a
-# step of 0.1 max|k|. At A = B = 2000 (grad_err ~1e-15, checked every
+# --lbfgs-max-dk 1e-4 a search from a step of 0.1 max|k| needs 10 halvings
+# (11 evaluations). At A = B = 2000 (grad_err ~1e-15, checked every
 # iteration) the searches after the first check run up to 40 evaluations
-# and L-BFGS goes on without a restart; with the check off every search
-# stops at 10 (at most 9 backtracks in a row) and restarts.
+# and L-BFGS goes on without a restart; with the check off no search runs
+# past 10 (at most 9 backtracks in a row), and L-BFGS restarts again and
+# again. And where every check measures more than 0.1 (A = B = 16, the
+# gradient-check runs above: 0.31 to 1.05), the default cap gives the same
+# rows and the same evaluations as a fixed cap of 10.
 ok test "$(meta_option "$T/type2-inexact-lbfgs" lbfgs_linesearch_accurate)" = 40
 ok test "$(meta_option "$T/type1-exact-lbfgs" lbfgs_linesearch_accurate)" = 40
 for v in on off; do
@@ -249,6 +252,21 @@ if restarts(on) > 1 or restarts(off) < 5:
     sys.exit("restarts: %d on, %d off" % (restarts(on), restarts(off)))
 print("adaptive cap: %d searches over 10 evaluations, %d restart(s); off: %d restarts"
       % (len(long_rows(on)), restarts(on), restarts(off)))
+PY
+"$ED" fit "$T/c4" --method type2-inexact --lbfgs --A 16 --B 16 --P 3 --iters 25 \
+    -o "$T/lsa-inaccurate" -q
+ok test $? -eq 0
+ok same_iterates "$T/lsa-inaccurate" "$T/gc-type2-inexact-lbfgs-on"
+ok python3 - "$T/lsa-inaccurate" "$T/gc-type2-inexact-lbfgs-on" <<'PY'
+import csv, json, sys
+a, b = sys.argv[1:3]
+e = [float(r["grad_err"]) for r in csv.DictReader(open(a + "/iterations.csv")) if r["grad_err"]]
+if not e or min(e) <= 0.1:
+    sys.exit("lsa-inaccurate: grad_err %s, not all above 0.1" % e)
+ev = [json.load(open(r + "/summary.json"))["lbfgs_evaluations"] for r in (a, b)]
+if ev[0] != ev[1]:
+    sys.exit("lbfgs_evaluations %d (default cap) against %d (cap 10)" % tuple(ev))
+print("inaccurate checks (%.2g to %.2g): default cap = cap 10, %d evaluations" % (min(e), max(e), ev[0]))
 PY
 
 # the L-BFGS trial step cap: 0.1 max|k| by default under an inexact Chebyshev

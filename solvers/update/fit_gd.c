@@ -236,13 +236,13 @@ int fit_gd(ed_fit_run *R)
              * ascent: on the res-4 cube from A = B = 4 the redo's steps
              * rose the exact objective at every check, while A doubled to
              * its cap.) */
-            double C_ck;
-            if (fs_forward_trial(fs, k, &C_ck, err))
+            double C_redo;
+            if (fs_forward_trial(fs, k, &C_redo, err))
                 goto fail;
-            if (isfinite(C_ck))
+            if (isfinite(C_redo))
                 fs_accept(fs);
             else
-                fs_checkpoint_restore(&ck, fs); /* the saved state, as before */
+                R->res->nan_events++; /* the redo starts from the saved state */
             /* the redo's first direction, with the new B */
             if (fs_gradient(fs, k, g, err) < 0)
                 goto fail;
