@@ -192,6 +192,16 @@ void fit_pending_event(ed_fit_run *R, const char *event)
     snprintf(R->pending.event + l, sizeof R->pending.event - l, "%s%s", l ? ";" : "", event);
 }
 
+void fit_pending_check(ed_fit_run *R, double obj_exact, const char *event)
+{
+    if (!R->have_pending)
+        return;
+    R->pending.obj_exact = obj_exact;
+    R->pending.grad_err = R->grad_err; /* as fit_emit_row takes it for a new row */
+    R->grad_err = NAN;
+    fit_pending_event(R, event);
+}
+
 int ed_fit_grad_check(const ed_fit_opts *o)
 {
     return o->grad_check && !o->exact && !o->exact_chebyshev && o->update != ED_UPD_SQP;

@@ -45,6 +45,9 @@ void fit_mark_verified(ed_fit_run *R, const double *k, double m);
 
 /* Appends an event to the queued row (';'-separated), if there is one. */
 void fit_pending_event(ed_fit_run *R, const char *event);
+/* Gives the queued row a watchdog check run after it: its exact objective,
+ * the check's grad_err (R->grad_err, which it consumes) and its event. */
+void fit_pending_check(ed_fit_run *R, double obj_exact, const char *event);
 
 /* Queues a row (iteration it) and writes the previous one. Returns nonzero
  * when the caller asked to stop. */

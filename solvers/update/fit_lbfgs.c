@@ -41,10 +41,11 @@ typedef struct {
      * of this line search is to be refused without a forward */
     int ls_rejects;
     int ls_hopeless;
-    /* evaluations of the current line search, and whether the last
-     * gradient check found the gradient accurate (see ls_cap) */
+    /* evaluations of the current line search, whether the last gradient
+     * check found the gradient accurate, and the two caps (see ls_cap) */
     int ls_trials;
     int grad_accurate;
+    int cap_short, cap_long;
 } lbfgs_ctx;
 
 /* The largest change of k in a step of an inexact Chebyshev forward, as a
@@ -209,8 +210,7 @@ static int stale_check_due(lbfgs_ctx *c)
 {
     const ed_fit_opts *o = c->R->o;
     return ed_fit_lbfgs_stale_check(o) && !c->acc_from_start &&
-           ++c->ls_rejects == ED_FIT_STALE_TRIALS &&
-           ed_fit_lbfgs_linesearch(o) > ED_FIT_STALE_TRIALS;
+           ++c->ls_rejects == ED_FIT_STALE_TRIALS && c->cap_short > ED_FIT_STALE_TRIALS;
 }
 
 /* The evaluations that the current line search may run forwards for: the
@@ -220,8 +220,7 @@ static int stale_check_due(lbfgs_ctx *c)
  * a forward, so that libLBFGS gives up at no cost. */
 static int ls_cap(const lbfgs_ctx *c)
 {
-    const ed_fit_opts *o = c->R->o;
-    return c->grad_accurate ? ed_fit_lbfgs_linesearch_long(o) : ed_fit_lbfgs_linesearch(o);
+    return c->grad_accurate ? c->cap_long : c->cap_short;
 }
 
 static void remember_accepted(lbfgs_ctx *c, double f, const double *k, const double *g, int n,
@@ -373,11 +372,16 @@ static int progress(void *inst, const lbfgsfloatval_t *u, const lbfgsfloatval_t 
  * and L-BFGS restarts, instead of paying 40 evaluations. Newton forwards
  * (type1-inexact) keep 40, as exact methods do. This is the short cap; see
  * ed_fit_lbfgs_linesearch_long for when the long one applies. */
+static int full_linesearch(const ed_fit_opts *o)
+{
+    return o->max_backtracks + 20;
+}
+
 int ed_fit_lbfgs_linesearch(const ed_fit_opts *o)
 {
     if (o->lbfgs_linesearch > 0)
         return o->lbfgs_linesearch;
-    return inexact_chebyshev(o) ? o->max_backtracks / 2 : o->max_backtracks + 20;
+    return inexact_chebyshev(o) ? o->max_backtracks / 2 : full_linesearch(o);
 }
 
 /* The cap after a gradient check that found the gradient accurate: the
@@ -392,7 +396,7 @@ int ed_fit_lbfgs_linesearch_long(const ed_fit_opts *o)
 {
     if (o->lbfgs_linesearch > 0 || !inexact_chebyshev(o) || !ed_fit_grad_check(o))
         return ed_fit_lbfgs_linesearch(o);
-    return o->max_backtracks + 20;
+    return full_linesearch(o);
 }
 
 int ed_fit_lbfgs_stale_check(const ed_fit_opts *o)
@@ -417,6 +421,8 @@ int fit_lbfgs(ed_fit_run *R)
     c.R = R;
     c.floor_k = 0.01 * fs->sys->ds->kmin;
     c.max_dk_frac = ed_fit_lbfgs_max_dk(o);
+    c.cap_short = ed_fit_lbfgs_linesearch(o);
+    c.cap_long = ed_fit_lbfgs_linesearch_long(o);
     c.misfit_wd = R->misfit_exact0;
     if (fs_checkpoint_alloc(&c.acc, fs, R->err) || fs_checkpoint_alloc(&c.wd, fs, R->err))
         return -1;
@@ -453,7 +459,7 @@ int fit_lbfgs(ed_fit_run *R)
         lbfgs_parameter_init(&p);
         p.m = o->lbfgs_m;
         p.linesearch = LBFGS_LINESEARCH_BACKTRACKING_ARMIJO;
-        p.max_linesearch = ed_fit_lbfgs_linesearch_long(o);
+        p.max_linesearch = c.cap_long;
         p.ftol = o->armijo;
         /* R->g: the gradient at R->k (the last accepted point, or the
          * watchdog checkpoint after a long-range backtrack) */
@@ -495,10 +501,8 @@ int fit_lbfgs(ed_fit_run *R)
              * of waiting for the period P, whose iterations can each cost
              * a whole failed line search. */
             char ev[32];
-            R->pending.obj_exact = watchdog_check(&c, ev, sizeof ev);
-            R->pending.grad_err = R->grad_err; /* the check is this row's */
-            R->grad_err = NAN;
-            fit_pending_event(R, ev);
+            double Ce = watchdog_check(&c, ev, sizeof ev);
+            fit_pending_check(R, Ce, ev);
         }
         if (c.watchdog_failed || (!o->exact && !progress_made && ++stalls >= 2)) {
             if (o->exact)
