@@ -7,6 +7,7 @@
 
 #include "adjoint_chebyshev.h"
 #include "comm.h"
+#include "fault_inject.h"
 #include "log.h"
 #include "objective.h"
 #include "warm_start.h"
@@ -471,10 +472,8 @@ static int fs_forward_trial_gpu(ed_fit_state *fs, const double *k, double *C, ed
     return 0;
 }
 
-int fs_forward_trial(ed_fit_state *fs, const double *k, double *C, ed_err *err)
+static int fs_forward_trial_cpu(ed_fit_state *fs, const double *k, double *C, ed_err *err)
 {
-    if (fs->gpu)
-        return fs_forward_trial_gpu(fs, k, C, err);
     int J = fs->J, n = fs->n, bad = 0;
     double t0 = ed_now();
     ed_err *errs = calloc((size_t)J, sizeof(ed_err));
@@ -526,6 +525,14 @@ int fs_forward_trial(ed_fit_state *fs, const double *k, double *C, ed_err *err)
     *C = c[0] +
          ed_regularizer(fs->sys->mesh, &fs->reg, fs->sys->ds->kmin, fs->sys->ds->kmax, k, NULL);
     return 0;
+}
+
+int fs_forward_trial(ed_fit_state *fs, const double *k, double *C, ed_err *err)
+{
+    int rc = fs->gpu ? fs_forward_trial_gpu(fs, k, C, err) : fs_forward_trial_cpu(fs, k, C, err);
+    if (rc == 0 && ed_fault_trial_nan())
+        *C = NAN;
+    return rc;
 }
 
 void fs_accept(ed_fit_state *fs)

@@ -299,6 +299,62 @@ import csv,sys
 r=list(csv.DictReader(open('$T/starved/iterations.csv')))
 sys.exit(0 if any('backtrack' in x['event'] for x in r) and max(int(x['A']) for x in r) > 2 else 1)"
 
+# NaN recovery, through the test hook EDBENCH_FAULT_NAN_TRIALS (the listed
+# trial forwards report NaN, solvers/fault_inject.h). A NaN at the first
+# evaluation of an lbfgs() call gives libLBFGS a zero gradient, and it
+# returns LBFGS_ALREADY_MINIMIZED: the run stopped at iteration 0 as
+# "converged". Now the inexact run backtracks with doubled A and B and goes
+# on (1.97e-3 -> 3.29e-5 in 30 iterations, as without the fault); the exact
+# run restarts at the same point (the same objective as without the fault)
+# and stops with a reason that names the failure when it fails twice.
+"$ED" fit "$T/c4" --method type2-inexact --lbfgs --gamma 1 --iters 30 -o "$T/nan-lb" -q
+ok test $? -eq 0
+EDBENCH_FAULT_NAN_TRIALS=1 "$ED" fit "$T/c4" --method type2-inexact --lbfgs --gamma 1 --iters 30 \
+    -o "$T/nan-lbi" -q 2>"$T/err"
+ok test $? -eq 0
+ok grep -q "EDBENCH_FAULT_NAN_TRIALS is set" "$T/err"
+ok check_run "$T/nan-lbi" 30
+"$ED" fit "$T/c4" --method type1-exact --lbfgs --iters 30 -o "$T/nan-le" -q
+EDBENCH_FAULT_NAN_TRIALS=1 "$ED" fit "$T/c4" --method type1-exact --lbfgs --iters 30 \
+    -o "$T/nan-lei" -q 2>/dev/null
+ok test $? -eq 0
+EDBENCH_FAULT_NAN_TRIALS=1,2 "$ED" fit "$T/c4" --method type1-exact --lbfgs --iters 30 \
+    -o "$T/nan-le2" -q 2>/dev/null
+ok test $? -eq 0
+ok python3 - "$T" <<'PY'
+import csv, json, sys
+T = sys.argv[1]
+s = {d: json.load(open("%s/%s/summary.json" % (T, d))) for d in ("nan-lb", "nan-lbi", "nan-le", "nan-lei", "nan-le2")}
+rows = list(csv.DictReader(open(T + "/nan-lbi/iterations.csv")))
+bad = []
+if s["nan-lbi"]["iterations"] != 30 or "budget" not in s["nan-lbi"]["stop_reason"]:
+    bad.append("inexact: %d iterations, %s" % (s["nan-lbi"]["iterations"], s["nan-lbi"]["stop_reason"]))
+if s["nan-lbi"]["nan_events"] != 1 or s["nan-lbi"]["watchdog_backtracks"] != 1:
+    bad.append("inexact: nan_events %d, backtracks %d" % (s["nan-lbi"]["nan_events"], s["nan-lbi"]["watchdog_backtracks"]))
+if "long-range-backtrack(nan)" not in rows[0]["event"] or s["nan-lbi"]["A_final"] != 2 * s["nan-lb"]["A_final"]:
+    bad.append("inexact: row 0 event %r, A %d" % (rows[0]["event"], s["nan-lbi"]["A_final"]))
+if s["nan-lbi"]["obj_exact_final"] > 1.1 * s["nan-lb"]["obj_exact_final"]:
+    bad.append("inexact: %g against %g without the fault" % (s["nan-lbi"]["obj_exact_final"], s["nan-lb"]["obj_exact_final"]))
+e, ei = s["nan-le"]["obj_exact_final"], s["nan-lei"]["obj_exact_final"]
+if s["nan-lei"]["iterations"] != 30 or abs(ei - e) > 1e-9 * e or s["nan-lei"]["nan_events"] != 1:
+    bad.append("exact: %d iterations, %g against %g" % (s["nan-lei"]["iterations"], ei, e))
+if s["nan-le2"]["iterations"] != 0 or "not finite" not in s["nan-le2"]["stop_reason"]:
+    bad.append("exact, twice: %d iterations, %s" % (s["nan-le2"]["iterations"], s["nan-le2"]["stop_reason"]))
+print("NaN at the first L-BFGS evaluation: inexact %.3e (%.3e without), exact %.6e (%.6e), twice: %s"
+      % (s["nan-lbi"]["obj_exact_final"], s["nan-lb"]["obj_exact_final"], ei, e, s["nan-le2"]["stop_reason"]))
+sys.exit("; ".join(bad) if bad else 0)
+PY
+# Gradient descent: NaNs in a line search halve its step; the run goes on
+EDBENCH_FAULT_NAN_TRIALS=3,4,5 "$ED" fit "$T/c4" --method type2-inexact --gamma 1 --iters 40 \
+    -o "$T/nan-gd" -q 2>/dev/null
+ok test $? -eq 0
+ok check_run "$T/nan-gd" 30
+ok python3 -c "
+import csv,json,sys
+s=json.load(open('$T/nan-gd/summary.json'))
+r=list(csv.DictReader(open('$T/nan-gd/iterations.csv')))
+sys.exit(0 if s['nan_events']==3 and int(r[3]['backtracks'])>=3 else 1)"
+
 # The redo after a long-range backtrack starts with a forward at the
 # checkpoint's k with the doubled A, so that its objective and first
 # direction are not those of the checkpoint's unconverged state. From

@@ -34,6 +34,10 @@ typedef struct {
      * until the first evaluation of each lbfgs() call */
     int have_acc;
     int acc_from_start; /* f_acc came from the first evaluation of this lbfgs() call */
+    /* the first evaluation of this lbfgs() call (at the accepted point) got
+     * no finite objective or gradient: libLBFGS then sees a zero gradient
+     * and returns LBFGS_ALREADY_MINIMIZED, which is no convergence */
+    int first_failed;
     double f_acc;
     double *k_acc, *g_acc;
     /* the stale-objective check (see stale_objective): trials rejected
@@ -268,6 +272,7 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
     ed_err e;
     if (fs_forward_trial(fs, k, &C, &e) || !isfinite(C)) {
         R->res->nan_events++;
+        c->first_failed = !c->have_acc;
         return rejected(g, n);
     }
     double dg = 0;
@@ -289,6 +294,7 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
     int gr = fs_gradient(fs, k, g, &e);
     if (gr != 0) {
         R->res->nan_events++;
+        c->first_failed = !c->have_acc;
         return rejected(g, n);
     }
     if (!c->have_acc)
@@ -476,6 +482,7 @@ int fit_lbfgs(ed_fit_run *R)
         c.tau3_changed = 0;
         c.have_acc = 0;    /* remember_accepted resets ls_rejects at the first evaluation */
         c.ls_hopeless = 0; /* read before it */
+        c.first_failed = 0;
         int st = lbfgs(nt, kv, &fx, evaluate, progress, &c, &p);
         /* continue from the last accepted point */
         fs_checkpoint_restore(&c.acc, fs);
@@ -486,7 +493,13 @@ int fit_lbfgs(ed_fit_run *R)
             stalls = 0;
             continue;
         }
-        if (st == LBFGS_SUCCESS || st == LBFGS_ALREADY_MINIMIZED) {
+        if (c.first_failed) {
+            /* not converged: the forward at the accepted point failed */
+            ed_log(1,
+                   "  L-BFGS: the forward or gradient at the accepted point is not finite "
+                   "(iteration %d)",
+                   c.it);
+        } else if (st == LBFGS_SUCCESS || st == LBFGS_ALREADY_MINIMIZED) {
             snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
                      "L-BFGS converged (|g| small)");
             break;
@@ -504,9 +517,14 @@ int fit_lbfgs(ed_fit_run *R)
             double Ce = watchdog_check(&c, ev, sizeof ev);
             fit_pending_check(R, Ce, ev);
         }
-        if (c.watchdog_failed || (!o->exact && !progress_made && ++stalls >= 2)) {
+        int nan_start = c.first_failed && !o->exact;
+        if (nan_start || c.watchdog_failed || (!o->exact && !progress_made && ++stalls >= 2)) {
             if (o->exact)
                 break;
+            /* the watchdog's check names its own backtrack */
+            if (!c.watchdog_failed)
+                fit_pending_event(R, nan_start ? "long-range-backtrack(nan)"
+                                               : "long-range-backtrack(no-decrease)");
             /* long-range backtracking to the watchdog checkpoint */
             R->res->watchdog_backtracks++;
             fs_checkpoint_restore(&c.wd, fs);
@@ -530,8 +548,12 @@ int fit_lbfgs(ed_fit_run *R)
         if (progress_made)
             stalls = 0;
         else if (o->exact && ++stalls >= 2) {
-            snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
-                     "L-BFGS line search found no decrease (status %d)", st);
+            if (c.first_failed)
+                snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
+                         "L-BFGS: the forward at the accepted point is not finite, twice");
+            else
+                snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
+                         "L-BFGS line search found no decrease (status %d)", st);
             break;
         }
         R->res->lbfgs_restarts++;

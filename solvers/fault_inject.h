@@ -1,0 +1,15 @@
+/* Fault injection for the tests of the NaN recovery paths.
+ *
+ * EDBENCH_FAULT_NAN_TRIALS="N[,M...]" makes the Nth, Mth, ... trial forward
+ * of the process (fs_forward_trial, counted from 1) report a non-finite
+ * objective, as a diverged or inverted forward does. Real NaNs come from a
+ * forward that diverges, which no small test problem does on demand; the
+ * hook lets the tests reach each recovery path deterministically. Unset (the
+ * default), it costs one branch per trial forward. */
+#ifndef ED_FAULT_INJECT_H
+#define ED_FAULT_INJECT_H
+
+/* Counts one trial forward; returns 1 when this one is to fail. */
+int ed_fault_trial_nan(void);
+
+#endif
