@@ -335,6 +335,9 @@ if "long-range-backtrack(nan)" not in rows[0]["event"] or s["nan-lbi"]["A_final"
     bad.append("inexact: row 0 event %r, A %d" % (rows[0]["event"], s["nan-lbi"]["A_final"]))
 if s["nan-lbi"]["obj_exact_final"] > 1.1 * s["nan-lb"]["obj_exact_final"]:
     bad.append("inexact: %g against %g without the fault" % (s["nan-lbi"]["obj_exact_final"], s["nan-lb"]["obj_exact_final"]))
+ex = list(csv.DictReader(open(T + "/nan-lei/iterations.csv")))
+if "lbfgs-restart(nan)" not in ex[0]["event"]:
+    bad.append("exact: row 0 event %r" % ex[0]["event"])
 e, ei = s["nan-le"]["obj_exact_final"], s["nan-lei"]["obj_exact_final"]
 if s["nan-lei"]["iterations"] != 30 or abs(ei - e) > 1e-9 * e or s["nan-lei"]["nan_events"] != 1:
     bad.append("exact: %d iterations, %g against %g" % (s["nan-lei"]["iterations"], ei, e))

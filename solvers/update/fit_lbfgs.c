@@ -272,7 +272,7 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
     ed_err e;
     if (fs_forward_trial(fs, k, &C, &e) || !isfinite(C)) {
         R->res->nan_events++;
-        c->first_failed = !c->have_acc;
+        c->first_failed |= !c->have_acc;
         return rejected(g, n);
     }
     double dg = 0;
@@ -294,7 +294,7 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
     int gr = fs_gradient(fs, k, g, &e);
     if (gr != 0) {
         R->res->nan_events++;
-        c->first_failed = !c->have_acc;
+        c->first_failed |= !c->have_acc;
         return rejected(g, n);
     }
     if (!c->have_acc)
@@ -562,7 +562,10 @@ int fit_lbfgs(ed_fit_run *R)
                "point",
                st, c.it);
         char ev[32];
-        snprintf(ev, sizeof ev, "lbfgs-restart(%d)", st);
+        if (c.first_failed)
+            snprintf(ev, sizeof ev, "lbfgs-restart(nan)");
+        else
+            snprintf(ev, sizeof ev, "lbfgs-restart(%d)", st);
         fit_pending_event(R, ev);
     }
 done:
