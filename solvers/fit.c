@@ -184,6 +184,17 @@ void fit_estimate_gamma(ed_fit_run *R, double s, double ratio, double floor_k)
     fs->fwd_s = fs->adj_s = 0;
 }
 
+int fit_double_inner_iters(ed_fit_run *R)
+{
+    ed_fit_state *fs = &R->fs;
+    const ed_fit_opts *o = R->o;
+    if (fs->A >= o->A_max && fs->B >= o->B_max)
+        return 1;
+    fs->A = fs->A * 2 > o->A_max ? o->A_max : fs->A * 2;
+    fs->B = fs->B * 2 > o->B_max ? o->B_max : fs->B * 2;
+    return 0;
+}
+
 void fit_pending_event(ed_fit_run *R, const char *event)
 {
     if (!R->have_pending)

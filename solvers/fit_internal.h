@@ -43,6 +43,11 @@ int fit_exact_check(ed_fit_run *R, const double *k, const double *g, double *C, 
 /* Records k as the last verified point with exact misfit m. */
 void fit_mark_verified(ed_fit_run *R, const double *k, double m);
 
+/* Long-range backtracking's growth of the inner solves: A and B double, up
+ * to their caps (A_max, B_max). Returns 1, changing nothing, when both are
+ * already at their caps. */
+int fit_double_inner_iters(ed_fit_run *R);
+
 /* Appends an event to the queued row (';'-separated), if there is one. */
 void fit_pending_event(ed_fit_run *R, const char *event);
 /* Gives the queued row a watchdog check run after it: its exact objective,

@@ -227,8 +227,7 @@ int fit_gd(ed_fit_run *R)
             R->res->watchdog_backtracks++;
             fs_checkpoint_restore(&ck, fs);
             memcpy(k, k_ck, sizeof(double) * (size_t)nt);
-            fs->A = fs->A * 2 > o->A_max ? o->A_max : fs->A * 2;
-            fs->B = fs->B * 2 > o->B_max ? o->B_max : fs->B * 2;
+            fit_double_inner_iters(R); /* at the caps the redo still shrinks the step */
             /* The checkpoint's state is the one that its A left, which may
              * be far from converged; the redo's objective and first
              * direction come from a forward at k_ck with the new A. (Taken

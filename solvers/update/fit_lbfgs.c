@@ -531,13 +531,11 @@ int fit_lbfgs(ed_fit_run *R)
             fs_checkpoint_save(&c.acc, fs);
             memcpy(R->k, c.k_wd, sizeof(double) * (size_t)nt);
             memcpy(R->g, c.g_wd, sizeof(double) * (size_t)nt);
-            if (fs->A >= o->A_max && fs->B >= o->B_max) {
+            if (fit_double_inner_iters(R)) {
                 snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
                          "watchdog: A and B at their caps without decrease");
                 break;
             }
-            fs->A = fs->A * 2 > o->A_max ? o->A_max : fs->A * 2;
-            fs->B = fs->B * 2 > o->B_max ? o->B_max : fs->B * 2;
             c.it_wd = c.it;
             stalls = 0;
             c.grad_accurate = 0; /* the checkpoint's gradient came from smaller A and B */
