@@ -28,6 +28,9 @@ static void read_faults(void)
         fault_at[n_fault++] = v;
         s = *end ? end + 1 : end;
     }
+    if (n_fault == FAULT_MAX && s && *s)
+        ed_log(0, "warning: EDBENCH_FAULT_NAN_TRIALS: only the first %d trials are used",
+               FAULT_MAX);
     if (n_fault)
         ed_log(0,
                "warning: EDBENCH_FAULT_NAN_TRIALS is set: %d trial forward(s) will fail "

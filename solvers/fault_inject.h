@@ -5,7 +5,10 @@
  * objective, as a diverged or inverted forward does. Real NaNs come from a
  * forward that diverges, which no small test problem does on demand; the
  * hook lets the tests reach each recovery path deterministically. Unset (the
- * default), it costs one branch per trial forward. */
+ * default), it costs one branch per trial forward. sqp-ipopt runs no trial
+ * forwards, so it never fires there. Under MPI each rank counts its own
+ * trials, which stay in step (every trial ends in a collective sum), so
+ * every rank needs the same value (mpirun -x EDBENCH_FAULT_NAN_TRIALS). */
 #ifndef ED_FAULT_INJECT_H
 #define ED_FAULT_INJECT_H
 

@@ -190,8 +190,11 @@ int fit_double_inner_iters(ed_fit_run *R)
     const ed_fit_opts *o = R->o;
     if (fs->A >= o->A_max && fs->B >= o->B_max)
         return 1;
-    fs->A = fs->A * 2 > o->A_max ? o->A_max : fs->A * 2;
-    fs->B = fs->B * 2 > o->B_max ? o->B_max : fs->B * 2;
+    /* a start above its cap (--A, --B accept more) stays where it is */
+    if (fs->A < o->A_max)
+        fs->A = fs->A * 2 > o->A_max ? o->A_max : fs->A * 2;
+    if (fs->B < o->B_max)
+        fs->B = fs->B * 2 > o->B_max ? o->B_max : fs->B * 2;
     return 0;
 }
 

@@ -97,7 +97,7 @@ typedef struct {
     double eta;
     int backtracks;
     double k_rel_err, forward_s, adjoint_s;
-    char event[64];
+    char event[512]; /* ';'-joined tags; repeated backtracks at one row can be many */
     double tau3;
     double grad_err; /* |g - g_exact| / |g_exact| at a watchdog check, else NaN */
 } ed_fit_row;

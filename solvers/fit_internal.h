@@ -44,8 +44,8 @@ int fit_exact_check(ed_fit_run *R, const double *k, const double *g, double *C, 
 void fit_mark_verified(ed_fit_run *R, const double *k, double m);
 
 /* Long-range backtracking's growth of the inner solves: A and B double, up
- * to their caps (A_max, B_max). Returns 1, changing nothing, when both are
- * already at their caps. */
+ * to their caps (A_max, B_max); one already at or above its cap is left
+ * alone. Returns 1, changing nothing, when both are. */
 int fit_double_inner_iters(ed_fit_run *R);
 
 /* Appends an event to the queued row (';'-separated), if there is one. */

@@ -306,7 +306,8 @@ sys.exit(0 if any('backtrack' in x['event'] for x in r) and max(int(x['A']) for 
 # "converged". Now the inexact run backtracks with doubled A and B and goes
 # on (1.97e-3 -> 3.29e-5 in 30 iterations, as without the fault); the exact
 # run restarts at the same point (the same objective as without the fault)
-# and stops with a reason that names the failure when it fails twice.
+# and stops with a reason that names the failure when two restarts in a row
+# fail; a failed line search before one failed start is not two.
 "$ED" fit "$T/c4" --method type2-inexact --lbfgs --gamma 1 --iters 30 -o "$T/nan-lb" -q
 ok test $? -eq 0
 EDBENCH_FAULT_NAN_TRIALS=1 "$ED" fit "$T/c4" --method type2-inexact --lbfgs --gamma 1 --iters 30 \
@@ -321,10 +322,20 @@ ok test $? -eq 0
 EDBENCH_FAULT_NAN_TRIALS=1,2 "$ED" fit "$T/c4" --method type1-exact --lbfgs --iters 30 \
     -o "$T/nan-le2" -q 2>/dev/null
 ok test $? -eq 0
+# trials 2-41: the first line search fails (40 evaluations), then the
+# restart's first evaluation; the next restart succeeds
+EDBENCH_FAULT_NAN_TRIALS=$(seq -s, 2 42) "$ED" fit "$T/c4" --method type1-exact --lbfgs --iters 30 \
+    -o "$T/nan-le3" -q 2>/dev/null
+ok test $? -eq 0
+# every start fails: A and B double to their caps (7 backtracks from 256),
+# the stop reason names the NaN, and the row keeps all its tags
+EDBENCH_FAULT_NAN_TRIALS=$(seq -s, 1 9) "$ED" fit "$T/c4" --method type2-inexact --lbfgs --gamma 1 \
+    --iters 30 -o "$T/nan-lbc" -q 2>/dev/null
+ok test $? -eq 0
 ok python3 - "$T" <<'PY'
-import csv, json, sys
+import csv, json, math, sys
 T = sys.argv[1]
-s = {d: json.load(open("%s/%s/summary.json" % (T, d))) for d in ("nan-lb", "nan-lbi", "nan-le", "nan-lei", "nan-le2")}
+s = {d: json.load(open("%s/%s/summary.json" % (T, d))) for d in ("nan-lb", "nan-lbi", "nan-le", "nan-lei", "nan-le2", "nan-le3", "nan-lbc")}
 rows = list(csv.DictReader(open(T + "/nan-lbi/iterations.csv")))
 bad = []
 if s["nan-lbi"]["iterations"] != 30 or "budget" not in s["nan-lbi"]["stop_reason"]:
@@ -341,8 +352,17 @@ if "lbfgs-restart(nan)" not in ex[0]["event"]:
 e, ei = s["nan-le"]["obj_exact_final"], s["nan-lei"]["obj_exact_final"]
 if s["nan-lei"]["iterations"] != 30 or abs(ei - e) > 1e-9 * e or s["nan-lei"]["nan_events"] != 1:
     bad.append("exact: %d iterations, %g against %g" % (s["nan-lei"]["iterations"], ei, e))
-if s["nan-le2"]["iterations"] != 0 or "not finite" not in s["nan-le2"]["stop_reason"]:
+if s["nan-le2"]["iterations"] != 0 or "not finite, twice" not in s["nan-le2"]["stop_reason"]:
     bad.append("exact, twice: %d iterations, %s" % (s["nan-le2"]["iterations"], s["nan-le2"]["stop_reason"]))
+if s["nan-le3"]["iterations"] != 30 or abs(s["nan-le3"]["obj_exact_final"] - e) > 1e-9 * e:
+    bad.append("exact, line search then start: %d iterations, %s" % (s["nan-le3"]["iterations"], s["nan-le3"]["stop_reason"]))
+c = s["nan-lbc"]
+rc = list(csv.DictReader(open(T + "/nan-lbc/iterations.csv")))
+ev = rc[0]["event"]
+if any(v and k != "event" and not math.isfinite(float(v)) for r in rc for k, v in r.items()):
+    bad.append("inexact, every start: a non-finite value in iterations.csv")
+if "not finite" not in c["stop_reason"] or c["A_final"] != 16384 or ev.count("long-range-backtrack(nan)") != 7 or not ev.endswith("end"):
+    bad.append("inexact, every start: %s, A %d, event %r" % (c["stop_reason"], c["A_final"], ev))
 print("NaN at the first L-BFGS evaluation: inexact %.3e (%.3e without), exact %.6e (%.6e), twice: %s"
       % (s["nan-lbi"]["obj_exact_final"], s["nan-lb"]["obj_exact_final"], ei, e, s["nan-le2"]["stop_reason"]))
 sys.exit("; ".join(bad) if bad else 0)

@@ -459,6 +459,7 @@ int fit_lbfgs(ed_fit_run *R)
         fs_checkpoint_restore(&c.acc, fs);
     }
     int stalls = 0;
+    int nan_starts = 0;            /* lbfgs() calls in a row whose first evaluation failed */
     double frac = LBFGS_STEP_FRAC; /* lbfgs_scale's first step, as a fraction of max|k| */
     while (!c.budget_done && !R->stop_requested && c.it < o->iters) {
         lbfgs_parameter_t p;
@@ -493,6 +494,7 @@ int fit_lbfgs(ed_fit_run *R)
             stalls = 0;
             continue;
         }
+        nan_starts = c.first_failed ? nan_starts + 1 : 0;
         if (c.first_failed) {
             /* not converged: the forward at the accepted point failed */
             ed_log(1,
@@ -532,8 +534,10 @@ int fit_lbfgs(ed_fit_run *R)
             memcpy(R->k, c.k_wd, sizeof(double) * (size_t)nt);
             memcpy(R->g, c.g_wd, sizeof(double) * (size_t)nt);
             if (fit_double_inner_iters(R)) {
-                snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
-                         "watchdog: A and B at their caps without decrease");
+                snprintf(R->res->stop_reason, sizeof R->res->stop_reason, "%s",
+                         nan_start ? "watchdog: A and B at their caps, and the forward or "
+                                     "gradient at the checkpoint is not finite"
+                                   : "watchdog: A and B at their caps without decrease");
                 break;
             }
             c.it_wd = c.it;
@@ -543,15 +547,20 @@ int fit_lbfgs(ed_fit_run *R)
                    fs->B);
             continue;
         }
-        if (progress_made)
+        if (progress_made) {
             stalls = 0;
-        else if (o->exact && ++stalls >= 2) {
-            if (c.first_failed)
+        } else if (o->exact && c.first_failed) {
+            /* an exact forward is deterministic: a second failure in a row
+             * at the same point will not mend */
+            if (nan_starts >= 2) {
                 snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
-                         "L-BFGS: the forward at the accepted point is not finite, twice");
-            else
-                snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
-                         "L-BFGS line search found no decrease (status %d)", st);
+                         "L-BFGS: the forward or gradient at the accepted point is not finite, "
+                         "twice in a row");
+                break;
+            }
+        } else if (o->exact && ++stalls >= 2) {
+            snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
+                     "L-BFGS line search found no decrease (status %d)", st);
             break;
         }
         R->res->lbfgs_restarts++;
