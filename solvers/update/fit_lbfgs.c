@@ -240,6 +240,15 @@ static void remember_accepted(lbfgs_ctx *c, double f, const double *k, const dou
     memcpy(c->g_acc, g, sizeof(double) * (size_t)n);
 }
 
+/* A trial whose forward or gradient is not finite: counted, and rejected.
+ * At the first evaluation of an lbfgs() call it marks the call first_failed. */
+static lbfgsfloatval_t non_finite(lbfgs_ctx *c, lbfgsfloatval_t *g, int n)
+{
+    c->R->res->nan_events++;
+    c->first_failed |= !c->have_acc;
+    return rejected(g, n);
+}
+
 static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloatval_t *g,
                                 const int n, const lbfgsfloatval_t step)
 {
@@ -270,11 +279,8 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
     fs_checkpoint_restore(&c->acc, fs);
     double C;
     ed_err e;
-    if (fs_forward_trial(fs, k, &C, &e) || !isfinite(C)) {
-        R->res->nan_events++;
-        c->first_failed |= !c->have_acc;
-        return rejected(g, n);
-    }
+    if (fs_forward_trial(fs, k, &C, &e) || !isfinite(C))
+        return non_finite(c, g, n);
     double dg = 0;
     if (armijo_rejects(c, k, n, C, &dg)) {
         if (stale_check_due(c)) {
@@ -292,11 +298,8 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
     }
     fs_accept(fs);
     int gr = fs_gradient(fs, k, g, &e);
-    if (gr != 0) {
-        R->res->nan_events++;
-        c->first_failed |= !c->have_acc;
-        return rejected(g, n);
-    }
+    if (gr != 0)
+        return non_finite(c, g, n);
     if (!c->have_acc)
         remember_accepted(c, C, k, g, n, 1);
     for (int t = 0; t < n; t++)
@@ -564,15 +567,13 @@ int fit_lbfgs(ed_fit_run *R)
             break;
         }
         R->res->lbfgs_restarts++;
-        ed_log(1,
-               "  L-BFGS stopped with status %d at iteration %d: restarting from the current "
-               "point",
-               st, c.it);
         char ev[32];
         if (c.first_failed)
             snprintf(ev, sizeof ev, "lbfgs-restart(nan)");
         else
             snprintf(ev, sizeof ev, "lbfgs-restart(%d)", st);
+        ed_log(1, "  L-BFGS stopped at iteration %d (%s): restarting from the current point", c.it,
+               ev);
         fit_pending_event(R, ev);
     }
 done:
