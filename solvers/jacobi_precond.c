@@ -207,9 +207,14 @@ int ed_cheb_estimate(const ed_system *sys, int j, const double *k, const double 
         ext[which] = 0.5 * (a + b);
     }
     double mu_min = ext[0], mu_max = ext[1];
-    /* Ritz values lie inside the spectrum: widen it (mu_max up by 2%, mu_min
-     * down by a factor 4, since the low end converges slowest) */
-    mu_max *= 1.02;
+    /* Ritz values lie inside the spectrum, and this one is of sample 0 at
+     * rest: widen it. mu_max goes up by 10%: on the res-4 cube the largest
+     * eigenvalue at the deformed equilibria is 0.4-1.6% above the rest one;
+     * the forward's safeguard does not shrink alpha after a rise of an
+     * accelerated step (forward_chebyshev.c), so a mode above mu_max keeps
+     * growing: with 2%, the cube's trials grew one (docs/methods.md).
+     * mu_min goes down by a factor 4, since the low end converges slowest. */
+    mu_max *= 1.1;
     mu_min = fmax(mu_min / 4, 1e-12 * mu_max);
     p->mu_max = mu_max;
     p->alpha = 2.0 / (mu_max + mu_min);

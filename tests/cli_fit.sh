@@ -402,13 +402,13 @@ if longest > 3 or A > 256:
 print("redo: at most %d backtracks in a row, A up to %d, %d checks" % (longest, A, len(checks)))
 PY
 
-# objective refresh (fit_gd.c): at A = B = 16 some line searches find the
+# objective refresh (fit_gd.c): at A = B = 8 some line searches find the
 # inexact objective at k itself too low, and take a forward at that same k
 # instead. The run stopped at the first refresh ends at the same k as the
 # run stopped one row before (k.txt identical, both end rows carrying the
 # exact objective there), and its inexact objective is closer to the exact
 # one. Off: the same rows up to there, then that line search halves on.
-rfit() { "$ED" fit "$T/c4" --method type2-inexact --A 16 --B 16 --threads 1 -q "$@"; }
+rfit() { "$ED" fit "$T/c4" --method type2-inexact --A 8 --B 8 --threads 1 -q "$@"; }
 rfit --iters 40 -o "$T/rf"
 ok test $? -eq 0
 ok check_run "$T/rf" 20

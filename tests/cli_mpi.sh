@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Samples across MPI ranks: the 2-rank and 1-rank fits of a small teddy
 # (4 samples) agree to 1e-10 relative in every column of iterations.csv but
-# the timing ones, and a rank that fails stops the whole run with one
-# message from rank 0 instead of hanging.
+# the timing ones (an inexact objective: to its noise floor, see compare),
+# and a rank that fails stops the whole run with one message from rank 0
+# instead of hanging.
 set -u
 ED="$1"
 pass=0
@@ -23,37 +24,69 @@ MPIRUN=(mpirun --oversubscribe -np 2)
 
 "$ED" generate teddy --tets 3000 --samples 4 --seed 2 -o "$T/d" -q || { echo "generate failed"; exit 1; }
 
-compare() { # compare A.csv B.csv: every non-timing column to 1e-10 relative
-    python3 - "$1" "$2" <<'PY'
+# compare A.csv B.csv [F1.csv F2.csv]: every non-timing column of A and B
+# agrees to 1e-10 relative; given F1 and F2, obj_inexact may differ by up
+# to 10 times its largest difference between them, where that is larger.
+# F1 and F2 are two 1-rank runs whose k0 differ by one ulp in every other
+# tet: the noise floor of the inexact objective, which amplifies such a
+# change to ~1e-10 (its 64 Chebyshev steps are far from converged). A
+# second rank changes only the order of the sums over samples, the last
+# bits of k. The other columns get no such allowance (eta, a clamped and
+# thresholded choice, can even flip under the ulp change).
+compare() {
+    python3 - "$@" <<'PY'
 import csv, sys
-a = list(csv.DictReader(open(sys.argv[1])))
-b = list(csv.DictReader(open(sys.argv[2])))
-if len(a) != len(b) or len(a) < 3:
-    print("row counts differ or too few: %d vs %d" % (len(a), len(b)))
+rd = lambda f: list(csv.DictReader(open(f)))
+def diffs(a, b):
+    """worst relative difference per column; None if the runs differ in kind"""
+    if len(a) != len(b) or len(a) < 3:
+        print("row counts differ or too few: %d vs %d" % (len(a), len(b)))
+        return None
+    worst = {}
+    for ra, rb in zip(a, b):
+        for key in ra:
+            if key in ("time_s", "forward_s", "adjoint_s"):
+                continue
+            x, y = ra[key], rb[key]
+            if key == "event":
+                if x != y:
+                    print("event differs at iter %s: %r vs %r" % (ra["iter"], x, y))
+                    return None
+                continue
+            if (x == "") != (y == ""):
+                print("%s filled in one run only at iter %s" % (key, ra["iter"]))
+                return None
+            if x == "":
+                continue
+            x, y = float(x), float(y)
+            d = abs(x - y) / max(abs(x), abs(y), 1e-300)
+            worst[key] = max(worst.get(key, 0.0), d)
+    return worst
+d = diffs(rd(sys.argv[1]), rd(sys.argv[2]))
+floor = diffs(rd(sys.argv[3]), rd(sys.argv[4])) if len(sys.argv) > 4 else {}
+if d is None or floor is None:
     sys.exit(1)
-worst = 0.0
-for ra, rb in zip(a, b):
-    for key in ra:
-        if key in ("time_s", "forward_s", "adjoint_s"):
-            continue
-        x, y = ra[key], rb[key]
-        if key == "event":
-            if x != y:
-                print("event differs at iter %s: %r vs %r" % (ra["iter"], x, y))
-                sys.exit(1)
-            continue
-        if (x == "") != (y == ""):
-            print("%s filled in one run only at iter %s" % (key, ra["iter"]))
-            sys.exit(1)
-        if x == "":
-            continue
-        x, y = float(x), float(y)
-        d = abs(x - y) / max(abs(x), abs(y), 1e-300)
-        worst = max(worst, d)
-print("worst relative difference %.3e over %d rows" % (worst, len(a)))
-sys.exit(0 if worst <= 1e-10 else 1)
+lim = {k: max(1e-10, 10 * floor.get(k, 0.0)) if k == "obj_inexact" else 1e-10 for k in d}
+bad = [k for k in d if d[k] > lim[k]]
+print("worst relative difference %.3e (%s) over %d rows; obj_inexact %.3e, its limit %.1e"
+      % (max(d.values()), max(d, key=d.get), len(rd(sys.argv[1])), d.get("obj_inexact", 0.0),
+         lim.get("obj_inexact", 1e-10)))
+for k in bad:
+    print("%s: %.3e over its limit" % (k, d[k]))
+sys.exit(1 if bad else 0)
 PY
 }
+
+# k0 and k0 moved up by one ulp in every other tet
+python3 - "$T/d" <<'PY'
+import json, math, sys
+d = sys.argv[1]
+k = json.load(open(d + "/problem.json"))["k_initial"]
+nt = int(open(d + "/mesh.ele").readline().split()[0])
+with open(d + "/../k0_ulp.txt", "w") as f:
+    for t in range(nt):
+        f.write(repr(math.nextafter(k, math.inf) if t % 2 else k) + "\n")
+PY
 
 for m in type1-exact type2-inexact; do
     extra=()
@@ -62,7 +95,13 @@ for m in type1-exact type2-inexact; do
     ok test $? -eq 0
     "${MPIRUN[@]}" "$ED" fit "$T/d" --method $m --iters 8 "${extra[@]}" -o "$T/$m-2" -q
     ok test $? -eq 0
-    ok compare "$T/$m-1/iterations.csv" "$T/$m-2/iterations.csv"
+    floor=()
+    if [ "$m" = type2-inexact ]; then
+        "$ED" fit "$T/d" --method $m --iters 8 "${extra[@]}" --k "$T/k0_ulp.txt" -o "$T/$m-u" -q
+        ok test $? -eq 0
+        floor=("$T/$m-1/iterations.csv" "$T/$m-u/iterations.csv")
+    fi
+    ok compare "$T/$m-1/iterations.csv" "$T/$m-2/iterations.csv" "${floor[@]}"
     ok python3 -c "import json,sys; m=json.load(open('$T/$m-2/meta.json')); s=m['extra']; sys.exit(0 if s['ranks']==2 and s['samples_of_rank']==[[0,2],[1,3]] else 1)"
 done
 # L-BFGS too

@@ -105,7 +105,7 @@ struct Params {
     double tol;       // > 0: a sample stops once |g| <= tol * bn (exact methods); 0: fixed count
     int delay, limit; // Chebyshev delay; stop after `limit` resets (50 + iters/4)
     int eta_opt;
-    int pad;
+    int shrink_plain_only; // forward: alpha shrinks only at a rise of a plain step (adjoint: any)
 };
 
 // What the host reads back per sample.
@@ -291,7 +291,8 @@ __device__ __forceinline__ void begin_iter(SampleCtl *c, const Params *p)
 
 // The safeguard of forward_chebyshev.c / adjoint_chebyshev.c, for sample j:
 // if !(E_new <= E + ED_CHEB_RISE_TOL |E|) undo the step, restart the acceleration and
-// alpha *= 0.7 (stop after 50 + iters/4 resets); else accept it, and with a
+// alpha *= 0.7 (in the forward only after a plain step, as on the CPU; stop
+// after 50 + iters/4 resets); else accept it, and with a
 // tolerance stop once the accepted iterate's |g| / bn <= tol (k_res2 summed
 // |g|^2 into acc[A_RES2]). One thread per sample runs it, so its cost is
 // the latency of its memory round trips: the control block, the
@@ -336,7 +337,8 @@ __device__ __forceinline__ void decide_sample(SampleCtl *cg, const Params *pg, d
     c->iters++;
     if (!(En <= lim)) {
         c->resets++;
-        c->alpha = __dmul_rn(c->alpha, 0.7);
+        if (!p.shrink_plain_only || c->accel <= p.delay)
+            c->alpha = __dmul_rn(c->alpha, 0.7);
         c->accel = 0;
         c->omega = 1.0;
         c->slot[S_XP] = c->slot[S_XC];
