@@ -227,7 +227,7 @@ ok test "$(meta_option "$T/ls3" lbfgs_linesearch_accurate)" = 3
 # and L-BFGS goes on without a restart; with the check off no search runs
 # past 10 (at most 9 backtracks in a row), and L-BFGS restarts again and
 # again. And where every check measures more than 0.1 (A = B = 16, the
-# gradient-check runs above: 0.31 to 1.05), the default cap gives the same
+# gradient-check runs above: 0.16 to 1.0), the default cap gives the same
 # rows and the same evaluations as a fixed cap of 10.
 ok test "$(meta_option "$T/type2-inexact-lbfgs" lbfgs_linesearch_accurate)" = 40
 ok test "$(meta_option "$T/type1-exact-lbfgs" lbfgs_linesearch_accurate)" = 40

@@ -26,7 +26,8 @@ MPIRUN=(mpirun --oversubscribe -np 2)
 
 # compare A.csv B.csv [F1.csv F2.csv]: every non-timing column of A and B
 # agrees to 1e-10 relative; given F1 and F2, obj_inexact may differ by up
-# to 10 times its largest difference between them, where that is larger.
+# to 10 times its largest difference between them, where that is larger,
+# but never by more than 1e-8 (a broken floor run cannot void the check).
 # F1 and F2 are two 1-rank runs whose k0 differ by one ulp in every other
 # tet: the noise floor of the inexact objective, which amplifies such a
 # change to ~1e-10 (its 64 Chebyshev steps are far from converged). A
@@ -37,10 +38,10 @@ compare() {
     python3 - "$@" <<'PY'
 import csv, sys
 rd = lambda f: list(csv.DictReader(open(f)))
-def diffs(a, b):
+def diffs(a, b, what):
     """worst relative difference per column; None if the runs differ in kind"""
     if len(a) != len(b) or len(a) < 3:
-        print("row counts differ or too few: %d vs %d" % (len(a), len(b)))
+        print("%s: row counts differ or too few: %d vs %d" % (what, len(a), len(b)))
         return None
     worst = {}
     for ra, rb in zip(a, b):
@@ -50,11 +51,11 @@ def diffs(a, b):
             x, y = ra[key], rb[key]
             if key == "event":
                 if x != y:
-                    print("event differs at iter %s: %r vs %r" % (ra["iter"], x, y))
+                    print("%s: event differs at iter %s: %r vs %r" % (what, ra["iter"], x, y))
                     return None
                 continue
             if (x == "") != (y == ""):
-                print("%s filled in one run only at iter %s" % (key, ra["iter"]))
+                print("%s: %s filled in one run only at iter %s" % (what, key, ra["iter"]))
                 return None
             if x == "":
                 continue
@@ -62,11 +63,12 @@ def diffs(a, b):
             d = abs(x - y) / max(abs(x), abs(y), 1e-300)
             worst[key] = max(worst.get(key, 0.0), d)
     return worst
-d = diffs(rd(sys.argv[1]), rd(sys.argv[2]))
-floor = diffs(rd(sys.argv[3]), rd(sys.argv[4])) if len(sys.argv) > 4 else {}
+d = diffs(rd(sys.argv[1]), rd(sys.argv[2]), "1 rank against 2")
+floor = diffs(rd(sys.argv[3]), rd(sys.argv[4]), "noise-floor pair") if len(sys.argv) > 4 else {}
 if d is None or floor is None:
     sys.exit(1)
-lim = {k: max(1e-10, 10 * floor.get(k, 0.0)) if k == "obj_inexact" else 1e-10 for k in d}
+lim = {k: min(1e-8, max(1e-10, 10 * floor.get(k, 0.0))) if k == "obj_inexact" else 1e-10
+       for k in d}
 bad = [k for k in d if d[k] > lim[k]]
 print("worst relative difference %.3e (%s) over %d rows; obj_inexact %.3e, its limit %.1e"
       % (max(d.values()), max(d, key=d.get), len(rd(sys.argv[1])), d.get("obj_inexact", 0.0),
@@ -77,11 +79,13 @@ sys.exit(1 if bad else 0)
 PY
 }
 
-# k0 and k0 moved up by one ulp in every other tet
-python3 - "$T/d" <<'PY'
+# k0 moved up by one ulp in every other tet
+python3 - "$T/d" <<'PY' || { echo "cannot write the ulp-moved k0"; exit 1; }
 import json, math, sys
 d = sys.argv[1]
 k = json.load(open(d + "/problem.json"))["k_initial"]
+if not isinstance(k, (int, float)):
+    sys.exit("k_initial is not a number: %r" % (k,))
 nt = int(open(d + "/mesh.ele").readline().split()[0])
 with open(d + "/../k0_ulp.txt", "w") as f:
     for t in range(nt):

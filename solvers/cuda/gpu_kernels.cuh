@@ -291,7 +291,7 @@ __device__ __forceinline__ void begin_iter(SampleCtl *c, const Params *p)
 
 // The safeguard of forward_chebyshev.c / adjoint_chebyshev.c, for sample j:
 // if !(E_new <= E + ED_CHEB_RISE_TOL |E|) undo the step, restart the acceleration and
-// alpha *= 0.7 (in the forward only after a plain step, as on the CPU; stop
+// alpha *= 0.7 (in the forward only after a plain step, omega = 1, as on the CPU; stop
 // after 50 + iters/4 resets); else accept it, and with a
 // tolerance stop once the accepted iterate's |g| / bn <= tol (k_res2 summed
 // |g|^2 into acc[A_RES2]). One thread per sample runs it, so its cost is
@@ -337,7 +337,7 @@ __device__ __forceinline__ void decide_sample(SampleCtl *cg, const Params *pg, d
     c->iters++;
     if (!(En <= lim)) {
         c->resets++;
-        if (!p.shrink_plain_only || c->accel <= p.delay)
+        if (!p.shrink_plain_only || c->omega == 1.0)
             c->alpha = __dmul_rn(c->alpha, 0.7);
         c->accel = 0;
         c->omega = 1.0;

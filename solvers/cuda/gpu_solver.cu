@@ -492,9 +492,15 @@ template <class T> static int upload_k(Ctx<T> &c, const double *k, ed_err *err)
     return 0;
 }
 
+// Params::shrink_plain_only: the forward's safeguard shrinks alpha only after
+// the rise of a plain step (forward_chebyshev.c), the adjoint's at every reset
+// (adjoint_chebyshev.c).
+enum { SHRINK_AT_EVERY_RESET = 0, SHRINK_PLAIN_ONLY = 1 };
+
 template <class T>
 static int upload_params(Ctx<T> &c, const ed_cheb_params *p, int iters, double tol_noise,
-                         int eta_opt, double eta_fixed, double eta0, int forward, ed_err *err)
+                         int eta_opt, double eta_fixed, double eta0, int shrink_plain_only,
+                         ed_err *err)
 {
     Params *h = c.h_prm;
     memset(h, 0, sizeof *h);
@@ -508,7 +514,7 @@ static int upload_params(Ctx<T> &c, const ed_cheb_params *p, int iters, double t
     h->eta_fixed = eta_fixed;
     h->eta0 = eta0;
     h->tol = c.tol;
-    h->shrink_plain_only = forward;
+    h->shrink_plain_only = shrink_plain_only;
     CK(cudaMemcpyAsync(c.prm, h, sizeof *h, cudaMemcpyHostToDevice, c.st));
     return 0;
 }
@@ -834,7 +840,8 @@ static int forward_trial(Ctx<T> &c, const double *k, int iters, const ed_cheb_pa
     if (iters < 0)
         iters = 0;
     c.cur_bytes = 0;
-    if (upload_k(c, k, err) || upload_params(c, p, iters, 0.0, eta_opt, eta_fixed, eta0, 1, err))
+    if (upload_k(c, k, err) ||
+        upload_params(c, p, iters, 0.0, eta_opt, eta_fixed, eta0, SHRINK_PLAIN_ONLY, err))
         return -1;
     CK(cudaEventRecord(c.e0, c.st));
     CK(cudaMemsetAsync(c.acc, 0, sizeof(double) * NACC * J, c.st));
@@ -907,7 +914,8 @@ static int gradient(Ctx<T> &c, const double *k, int iters, const ed_cheb_params 
         iters = 0;
     c.cur_bytes = 0;
     double tol_noise = sizeof(T) == sizeof(float) ? 64 * (double)FLT_EPSILON : 0.0;
-    if (upload_k(c, k, err) || upload_params(c, p, iters, tol_noise, 0, 0, 0, 0, err))
+    if (upload_k(c, k, err) ||
+        upload_params(c, p, iters, tol_noise, 0, 0, 0, SHRINK_AT_EVERY_RESET, err))
         return -1;
     for (int j = 0; j < J; j++)
         c.h_eta[j] = eta ? eta[j] : 0.0;

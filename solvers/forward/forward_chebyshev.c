@@ -62,12 +62,13 @@ int forward_chebyshev(const ed_system *sys, int j, const double *k, double *x, i
         if (!(En <= E + ED_CHEB_RISE_TOL * fabs(E))) {
             /* energy rose (or a tet inverted): undo, restart the acceleration */
             st->line_search_cuts++;
-            /* Only a rise of a plain Jacobi step says that alpha is too long
-             * for this state. A rise of an accelerated step is the
+            /* Only a rise of a plain Jacobi step (omega exactly 1: the
+             * first delay + 1 steps after a restart) says that alpha is too
+             * long for this state. A rise of an accelerated step is the
              * acceleration's own overshoot: the restart handles it, and a
              * shrink there would compound over the resets of a long trial
              * (0.7^resets) and stall it. */
-            if (accel <= p->delay)
+            if (omega == 1.0)
                 alpha *= 0.7;
             accel = 0;
             omega = 1;
