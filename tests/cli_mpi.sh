@@ -63,7 +63,8 @@ def diffs(a, b, what):
             d = abs(x - y) / max(abs(x), abs(y), 1e-300)
             worst[key] = max(worst.get(key, 0.0), d)
     return worst
-d = diffs(rd(sys.argv[1]), rd(sys.argv[2]), "1 rank against 2")
+one = rd(sys.argv[1])
+d = diffs(one, rd(sys.argv[2]), "1 rank against 2")
 floor = diffs(rd(sys.argv[3]), rd(sys.argv[4]), "noise-floor pair") if len(sys.argv) > 4 else {}
 if d is None or floor is None:
     sys.exit(1)
@@ -71,7 +72,7 @@ lim = {k: min(1e-8, max(1e-10, 10 * floor.get(k, 0.0))) if k == "obj_inexact" el
        for k in d}
 bad = [k for k in d if d[k] > lim[k]]
 print("worst relative difference %.3e (%s) over %d rows; obj_inexact %.3e, its limit %.1e"
-      % (max(d.values()), max(d, key=d.get), len(rd(sys.argv[1])), d.get("obj_inexact", 0.0),
+      % (max(d.values()), max(d, key=d.get), len(one), d.get("obj_inexact", 0.0),
          lim.get("obj_inexact", 1e-10)))
 for k in bad:
     print("%s: %.3e over its limit" % (k, d[k]))
@@ -80,14 +81,14 @@ PY
 }
 
 # k0 moved up by one ulp in every other tet
-python3 - "$T/d" <<'PY' || { echo "cannot write the ulp-moved k0"; exit 1; }
+python3 - "$T/d" "$T/k0_ulp.txt" <<'PY' || { echo "cannot write the ulp-moved k0"; exit 1; }
 import json, math, sys
-d = sys.argv[1]
+d, out = sys.argv[1], sys.argv[2]
 k = json.load(open(d + "/problem.json"))["k_initial"]
 if not isinstance(k, (int, float)):
     sys.exit("k_initial is not a number: %r" % (k,))
 nt = int(open(d + "/mesh.ele").readline().split()[0])
-with open(d + "/../k0_ulp.txt", "w") as f:
+with open(out, "w") as f:
     for t in range(nt):
         f.write(repr(math.nextafter(k, math.inf) if t % 2 else k) + "\n")
 PY

@@ -522,14 +522,14 @@ int fit_lbfgs(ed_fit_run *R)
             double Ce = watchdog_check(&c, ev, sizeof ev);
             fit_pending_check(R, Ce, ev);
         }
-        int nan_start = c.first_failed && !o->exact;
-        if (nan_start || c.watchdog_failed || (!o->exact && !progress_made && ++stalls >= 2)) {
+        int nan_backtrack = c.first_failed && !o->exact; /* inexact: back to the checkpoint */
+        if (nan_backtrack || c.watchdog_failed || (!o->exact && !progress_made && ++stalls >= 2)) {
             if (o->exact)
                 break;
             /* the watchdog's check names its own backtrack */
             if (!c.watchdog_failed)
-                fit_pending_event(R, nan_start ? "long-range-backtrack(nan)"
-                                               : "long-range-backtrack(no-decrease)");
+                fit_pending_event(R, nan_backtrack ? "long-range-backtrack(nan)"
+                                                   : "long-range-backtrack(no-decrease)");
             /* long-range backtracking to the watchdog checkpoint */
             R->res->watchdog_backtracks++;
             fs_checkpoint_restore(&c.wd, fs);
@@ -538,9 +538,9 @@ int fit_lbfgs(ed_fit_run *R)
             memcpy(R->g, c.g_wd, sizeof(double) * (size_t)nt);
             if (fit_double_inner_iters(R)) {
                 snprintf(R->res->stop_reason, sizeof R->res->stop_reason, "%s",
-                         nan_start ? "watchdog: A and B at their caps, and the forward or "
-                                     "gradient at the checkpoint is not finite"
-                                   : "watchdog: A and B at their caps without decrease");
+                         nan_backtrack ? "watchdog: A and B at their caps, and the forward or "
+                                         "gradient at the checkpoint is not finite"
+                                       : "watchdog: A and B at their caps without decrease");
                 break;
             }
             c.it_wd = c.it;
