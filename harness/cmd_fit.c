@@ -53,6 +53,13 @@ static void help(void)
         "                      forward at k as the new state and retry (default on)\n"
         "  --cap-regrow on|off inexact gradient descent: each watchdog pass doubles the\n"
         "                      step cap that a long-range backtrack left (default on)\n"
+        "  --precond none|gn-diag\n"
+        "                      gradient descent's direction: the gradient (default, the\n"
+        "                      paper's Algorithm 1) or M^-1 g, M = diag(J^T J) + the\n"
+        "                      regularizer's Hessian (Gauss-Newton diagonal, from exact\n"
+        "                      adjoint solves at the start; docs/methods.md)\n"
+        "  --precond-probes N  gn-diag: diag(J^T J) exact for samples with up to N marker\n"
+        "                      coordinates, else N random probes per sample (default 256)\n"
         "  --grad-check on|off inexact methods: at each watchdog check, also the exact\n"
         "                      gradient, and the inexact one's relative error in the\n"
         "                      grad_err column (default on; not with --exact-solver\n"
@@ -110,12 +117,13 @@ int cmd_fit(int argc, char **argv)
 {
     ed_args a = {argc, argv, 1, "fit"};
     const char *dir = NULL, *out = NULL, *mname = NULL, *fwd = NULL, *adj = NULL, *upd = NULL;
-    const char *eta = NULL, *gamma = NULL, *kfile = NULL;
+    const char *eta = NULL, *gamma = NULL, *kfile = NULL, *precond = NULL;
     int dual_step = -1, ls_refresh = -1, cap_regrow = -1; /* -1: the method's default */
     int lazy_gradient = -1, stale_check = -1, grad_check = -1;
     int lbfgs = 0, force = 0;
     const char *device = NULL, *precision = NULL, *exact_solver = NULL;
     int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1, lbfgs_ls = -1;
+    int precond_probes = -1;
     double dual_ratio = -1, time_limit = -1, target = -1, step0 = -1, ntol = -1, ctol = -1;
     double rho = -1, tau3_start = -1, lbfgs_max_dk = -1;
     const char *ipopt_hessian = NULL;
@@ -159,7 +167,9 @@ int cmd_fit(int argc, char **argv)
         if (ed_arg_str(&a, "--ipopt-hessian", &ipopt_hessian) ||
             ed_arg_double(&a, "--heldout", &heldout, 0, 0.9) ||
             ed_arg_ulong(&a, "--split-seed", &split_seed) ||
-            ed_arg_int(&a, "--effect-rounds", &rounds, 1, 1000))
+            ed_arg_int(&a, "--effect-rounds", &rounds, 1, 1000) ||
+            ed_arg_str(&a, "--precond", &precond) ||
+            ed_arg_int(&a, "--precond-probes", &precond_probes, 1, 1 << 20))
             continue;
         if (ed_arg_str(&a, "--with-effect", &wfx)) {
             ed_err e;
@@ -257,6 +267,15 @@ int cmd_fit(int argc, char **argv)
         o.lbfgs_stale_check = stale_check;
     if (grad_check >= 0)
         o.grad_check = grad_check;
+    if (precond && (o.precond = ed_precond_parse(precond)) < 0)
+        ed_die("fit: --precond expects none or gn-diag, got '%s'", precond);
+    if (o.precond != ED_PRECOND_NONE && o.update != ED_UPD_GD)
+        ed_die("fit: --precond %s applies to gradient descent only (not --lbfgs or sqp)", precond);
+    if (precond_probes > 0) {
+        if (o.precond != ED_PRECOND_GN_DIAG)
+            ed_die("fit: --precond-probes applies to --precond gn-diag only");
+        o.precond_probes = precond_probes;
+    }
     if (dual_ratio > 0)
         o.dual_ratio = dual_ratio;
     if (gamma) {

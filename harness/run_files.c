@@ -243,6 +243,9 @@ int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method
     json_object_set_new(op, "dual_ratio", json_real(o->dual_ratio));
     json_object_set_new(op, "ls_refresh", json_boolean(ed_fit_ls_refresh(o)));
     json_object_set_new(op, "cap_regrow", json_boolean(ed_fit_cap_regrow(o)));
+    json_object_set_new(op, "precond", json_string(ed_precond_name(o->precond)));
+    if (o->precond == ED_PRECOND_GN_DIAG)
+        json_object_set_new(op, "precond_probes", json_integer(o->precond_probes));
     json_object_set_new(op, "gamma", o->gamma_auto ? json_string("auto") : json_real(o->gamma));
     json_object_set_new(op, "armijo", json_real(o->armijo));
     json_object_set_new(op, "beta", json_real(o->beta));
@@ -408,6 +411,13 @@ int ed_run_label(const json_t *summary, const json_t *meta, char *out, size_t n)
             size_t l = strlen(out);
             snprintf(out + l, n - l, "+%s", json_string_value(v));
         }
+    }
+    /* a preconditioned gradient descent (--precond) is another method too */
+    const json_t *op = json_object_get(meta, "options");
+    const json_t *pc = json_is_object(op) ? json_object_get(op, "precond") : NULL;
+    if (json_is_string(pc) && strcmp(json_string_value(pc), "none") != 0) {
+        size_t l = strlen(out);
+        snprintf(out + l, n - l, "+%s", json_string_value(pc));
     }
     return 0;
 }

@@ -67,3 +67,35 @@ double ed_regularizer(const ed_mesh *m, const ed_reg *reg, double kmin, double k
     }
     return reg->tau1 * R1 + reg->tau2 * R2 + reg->tau3 * R3;
 }
+
+/* the curvature of R1 + R2 at one k: 2 tau1, plus 2 tau2 outside the bounds */
+static double reg_local_curvature(const ed_reg *reg, double kmin, double kmax, double k)
+{
+    return 2 * reg->tau1 + (k < kmin || k > kmax ? 2 * reg->tau2 : 0);
+}
+
+void ed_regularizer_hvp(const ed_mesh *m, const ed_reg *reg, double kmin, double kmax,
+                        const double *k, const double *v, double *out)
+{
+    for (int t = 0; t < m->nt; t++)
+        out[t] = reg_local_curvature(reg, kmin, kmax, k[t]) * v[t];
+    for (int p = 0; p < m->npairs; p++) {
+        int a = m->pairs[2 * p], b = m->pairs[2 * p + 1];
+        double w = 0.5 * (m->vol[a] + m->vol[b]), d = 2 * reg->tau3 * w * (v[a] - v[b]);
+        out[a] += d;
+        out[b] -= d;
+    }
+}
+
+void ed_regularizer_hess_diag(const ed_mesh *m, const ed_reg *reg, double kmin, double kmax,
+                              const double *k, double *diag)
+{
+    for (int t = 0; t < m->nt; t++)
+        diag[t] = reg_local_curvature(reg, kmin, kmax, k[t]);
+    for (int p = 0; p < m->npairs; p++) {
+        int a = m->pairs[2 * p], b = m->pairs[2 * p + 1];
+        double w = 2 * reg->tau3 * 0.5 * (m->vol[a] + m->vol[b]);
+        diag[a] += w;
+        diag[b] += w;
+    }
+}

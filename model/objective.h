@@ -19,4 +19,13 @@ double ed_rel_l2_dist(const double *a, const double *ref, int n, double *ref_nor
 double ed_regularizer(const ed_mesh *m, const ed_reg *reg, double kmin, double kmax,
                       const double *k, double *grad);
 
+/* out (nt) = the Hessian of R at k times v. R is quadratic but for R2's
+ * bounds, whose curvature is 2 tau2 where k lies outside [kmin, kmax]. */
+void ed_regularizer_hvp(const ed_mesh *m, const ed_reg *reg, double kmin, double kmax,
+                        const double *k, const double *v, double *out);
+
+/* diag (nt) = the diagonal of that Hessian. */
+void ed_regularizer_hess_diag(const ed_mesh *m, const ed_reg *reg, double kmin, double kmax,
+                              const double *k, double *diag);
+
 #endif

@@ -39,6 +39,8 @@ ed_fit_opts ed_fit_defaults(const ed_method *m)
     o.max_backtracks = 20;
     o.ls_refresh = 1;
     o.cap_regrow = 1;
+    o.precond = ED_PRECOND_NONE;
+    o.precond_probes = 256;
     o.iters = 200;
     o.newton_tol = 1e-10;
     o.cheb_tol = 1e-7;
@@ -158,14 +160,14 @@ int fit_tau3_update(ed_fit_run *R, int it, char *event, size_t n)
     return 1;
 }
 
-void fit_estimate_gamma(ed_fit_run *R, double s, double ratio, double floor_k)
+void fit_estimate_gamma(ed_fit_run *R, const double *dir, double s, double ratio, double floor_k)
 {
     ed_fit_state *fs = &R->fs;
     int nt = fs->nt;
     double gn = 0;
     for (int t = 0; t < nt; t++) {
-        double st = R->g[t] < 0 ? s * ratio : s;
-        double v = R->k[t] - st * R->g[t];
+        double st = dir[t] < 0 ? s * ratio : s;
+        double v = R->k[t] - st * dir[t];
         R->kt[t] = v < floor_k ? floor_k : v;
         gn += R->g[t] * R->g[t];
     }
@@ -267,6 +269,11 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     int nt = sys->mesh->nt;
     if (o->iters <= 0 && !(o->time_limit > 0))
         return ed_errf(err, "fit: the budget is zero (give --iters N > 0 or --time-limit S > 0)");
+    if (o->precond != ED_PRECOND_NONE && o->update != ED_UPD_GD)
+        return ed_errf(err,
+                       "fit: --precond %s applies to gradient descent only (not --lbfgs or "
+                       "sqp)",
+                       ed_precond_name(o->precond));
     if (o->threads > 0)
         omp_set_num_threads(o->threads);
     R.g = calloc((size_t)nt, sizeof(double));

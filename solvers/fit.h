@@ -8,6 +8,7 @@
 
 #include "eval_exact.h"
 #include "forward_chebyshev.h"
+#include "gn_precond.h"
 #include "jacobi_precond.h"
 #include "methods.h"
 #include "sqp_opts.h"
@@ -30,16 +31,20 @@ typedef struct {
     double step_growth; /* next iteration starts from step * growth */
     double step0;       /* 0: auto (largest first change 10% of k) */
     int max_backtracks;
-    int ls_refresh;    /* inexact gradient descent: when a step of 0 also fails eq. 12
-                          after 3 failed trials, take that forward at k as the new
-                          state (the objective refresh of fit_gd.c) */
-    int cap_regrow;    /* inexact gradient descent: each watchdog pass doubles the step
-                          cap that a long-range backtrack left (fit_gd.c) */
-    int grad_check;    /* inexact methods: at each watchdog check, also the exact
-                          gradient, and the inexact one's relative error (grad_err) */
-    int iters;         /* outer iteration budget */
-    double time_limit; /* seconds, 0: none */
-    double target;     /* stop when the exact objective is <= target (0: off) */
+    int ls_refresh;     /* inexact gradient descent: when a step of 0 also fails eq. 12
+                           after 3 failed trials, take that forward at k as the new
+                           state (the objective refresh of fit_gd.c) */
+    int cap_regrow;     /* inexact gradient descent: each watchdog pass doubles the step
+                           cap that a long-range backtrack left (fit_gd.c) */
+    int precond;        /* gradient descent's direction: ED_PRECOND_NONE (g, Algorithm 1)
+                           or ED_PRECOND_GN_DIAG (M^-1 g, gn_precond.h) */
+    int precond_probes; /* gn-diag: marker coordinates per sample up to which diag(J^T J)
+                           is exact; above, this many Rademacher probes */
+    int grad_check;     /* inexact methods: at each watchdog check, also the exact
+                           gradient, and the inexact one's relative error (grad_err) */
+    int iters;          /* outer iteration budget */
+    double time_limit;  /* seconds, 0: none */
+    double target;      /* stop when the exact objective is <= target (0: off) */
     int threads;
     double newton_tol;   /* exact Newton, also the watchdog's exact solve */
     double cheb_tol;     /* exact Chebyshev forward/adjoint tolerance */

@@ -65,8 +65,9 @@ int fit_budget_done(ed_fit_run *R, double obj_exact);
 int fit_tau3_update(ed_fit_run *R, int it, char *event, size_t n);
 /* R(k) with the current tau3. */
 double fit_reg(const ed_fit_run *R, const double *k);
-/* Pre-computation of gamma (section 5.2). */
-void fit_estimate_gamma(ed_fit_run *R, double s, double ratio, double floor_k);
+/* Pre-computation of gamma (section 5.2), from a trial step of length s
+ * along -dir (the gradient, or gradient descent's preconditioned one). */
+void fit_estimate_gamma(ed_fit_run *R, const double *dir, double s, double ratio, double floor_k);
 
 int fit_gd(ed_fit_run *R);
 int fit_lbfgs(ed_fit_run *R);

@@ -8,6 +8,7 @@
 #include "adjoint_chebyshev.h"
 #include "comm.h"
 #include "fault_inject.h"
+#include "gn_precond.h"
 #include "log.h"
 #include "objective.h"
 #include "warm_start.h"
@@ -699,6 +700,26 @@ int fs_gradient(ed_fit_state *fs, const double *k, double *g, ed_err *err)
         if (!isfinite(g[t]))
             return 1;
     return 0;
+}
+
+int fs_gn_jtj_diag(ed_fit_state *fs, const double *k, int probes, double *jtj, int *exact,
+                   ed_err *err)
+{
+    if (fs_sync_x(fs, err))
+        return -1;
+    memset(jtj, 0, sizeof(double) * (size_t)fs->nt);
+    int rc = ed_gn_jtj_diag(fs->sys, &fs->ex.dctx, fs->x, k, fs->J, probes, fs->o->seed,
+                            fs->nthreads, jtj, exact, err);
+    if (fs->sys->distributed) {
+        rc = ed_comm_agree(rc, err);
+        if (rc)
+            return -1;
+        double e = *exact ? 0 : 1;
+        ed_comm_sum(jtj, fs->nt);
+        ed_comm_sum(&e, 1);
+        *exact = e == 0;
+    }
+    return rc;
 }
 
 /* The exact misfit summed over all samples (and ranks), into *m: Newton

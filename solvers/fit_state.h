@@ -68,6 +68,11 @@ int fs_exact_objective(ed_fit_state *fs, const double *k, double *C, double *mis
 int fs_exact_objective_grad(ed_fit_state *fs, const double *k, double *C, double *misfit,
                             double *grad, ed_err *err);
 
+/* diag(J^T J) of the misfit over all samples (and ranks) at the accepted
+ * states, which must be exact at k (gn_precond.h). */
+int fs_gn_jtj_diag(ed_fit_state *fs, const double *k, int probes, double *jtj, int *exact,
+                   ed_err *err);
+
 double fs_k_rel_err(const ed_fit_state *fs, const double *k);
 double fs_residual_norm(const ed_fit_state *fs); /* sqrt(sum |Sx - y|^2) of the accepted state */
 

@@ -53,6 +53,34 @@ for m in type1-exact type1-inexact type2-exact type2-inexact type3-exact type3-i
     ok test $? -eq 0
     ok check_run "$T/$m" 20
 done
+# --precond gn-diag: gradient descent along M^-1 g (solvers/gn_precond.h).
+# M^-1 g is a descent direction, so exact gradient descent, whose Armijo test
+# is on the exact objective, lowers it at every row; diag(J^T J) is exact
+# from unit vectors when the probe budget covers a sample's 294 marker
+# coordinates, estimated from probes when it does not; meta.json and the
+# run's label name the preconditioner.
+"$ED" fit "$T/c4" --method type1-exact --precond gn-diag --precond-probes 294 --iters 30 \
+    -o "$T/gn1" 2>"$T/gn1.log"
+ok test $? -eq 0
+ok check_run "$T/gn1" 20
+ok grep -q "precond: Gauss-Newton diagonal (exact, one solve per marker coordinate)" "$T/gn1.log"
+ok python3 - "$T/gn1" <<'PY'
+import csv, json, sys
+rows = list(csv.DictReader(open(sys.argv[1] + "/iterations.csv")))
+c = [float(r["obj_exact"]) for r in rows]
+bad = [i for i in range(1, len(c)) if not c[i] < c[i - 1]]
+o = json.load(open(sys.argv[1] + "/meta.json"))["options"]
+sys.exit(bool(bad) or o["precond"] != "gn-diag" or o["precond_probes"] != 294)
+PY
+for m in type1-inexact type2-inexact type3-inexact; do
+    "$ED" fit "$T/c4" --method $m --precond gn-diag --precond-probes 293 --iters 30 --P 5 \
+        -o "$T/gn-$m" 2>"$T/gn-$m.log"
+    ok test $? -eq 0
+    ok check_run "$T/gn-$m" 20
+    ok grep -q "precond: Gauss-Newton diagonal (293 Rademacher probes per sample)" "$T/gn-$m.log"
+done
+"$ED" compare "$T/gn1" "$T/gn-type2-inexact" >"$T/gn.cmp"
+ok grep -q "type2-inexact+gn-diag" "$T/gn.cmp"
 for m in type1-exact type1-inexact type2-inexact; do
     "$ED" fit "$T/c4" --method $m --lbfgs --iters 30 --P 5 -o "$T/$m-lbfgs" -q
     ok test $? -eq 0
@@ -565,6 +593,11 @@ ok refuse --method type2-inexact --lbfgs --lbfgs-stale-check 1
 ok refuse --method type1-exact --forward magic
 ok refuse --method type2-inexact --lbfgs --lbfgs-max-dk -0.1
 ok refuse --method type1-exact --time-limit 0
+ok refuse --method type1-exact --precond jacobi
+ok refuse --method type1-exact --precond gn-diag --lbfgs
+ok refuse --method sqp-ipopt --precond gn-diag
+ok refuse --method type1-exact --precond-probes 10
+ok refuse --method type1-exact --precond gn-diag --precond-probes 0
 ok refuse --method type1-exact --with-effect mooney=2
 ok refuse --method type1-exact --iters 2 -o --iters
 ok test ! -e ./--iters

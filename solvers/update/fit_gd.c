@@ -10,18 +10,19 @@
 #include "fit_internal.h"
 #include "log.h"
 
-/* Scaled step: D_t = step_up where the update raises k (g_t < 0), else step. */
-static void take_step(int nt, const double *k, const double *g, double s, double s_up,
+/* Scaled step along -dir (the gradient, or M^-1 g under --precond):
+ * D_t = step_up where the update raises k (dir_t < 0), else step. */
+static void take_step(int nt, const double *k, const double *dir, double s, double s_up,
                       double floor_k, double *kt)
 {
     for (int t = 0; t < nt; t++) {
-        double st = g[t] < 0 ? s_up : s;
-        double v = k[t] - st * g[t];
+        double st = dir[t] < 0 ? s_up : s;
+        double v = k[t] - st * dir[t];
         kt[t] = v < floor_k ? floor_k : v;
     }
 }
 
-/* g . (k - kt) = g . D g except where the floor clipped the step. */
+/* g . (k - kt) = g . D dir except where the floor clipped the step. */
 static double predicted_decrease(int nt, const double *k, const double *kt, const double *g)
 {
     double s = 0;
@@ -49,6 +50,49 @@ int ed_fit_cap_regrow(const ed_fit_opts *o)
     return o->cap_regrow && inexact_gd(o);
 }
 
+/* --precond gn-diag: diag(J^T J) at k from the exact states that the fit
+ * starts from (gn_precond.h); its time counts in the first iteration's. */
+static int precond_setup(ed_fit_run *R, double *jtj, ed_gn_precond *P)
+{
+    ed_fit_state *fs = &R->fs;
+    double t0 = ed_now();
+    int exact;
+    if (fs_gn_jtj_diag(fs, R->k, R->o->precond_probes, jtj, &exact, R->err) ||
+        ed_gn_precond_init(P, fs->nt, jtj, R->err))
+        return -1;
+    double lo = INFINITY, hi = 0;
+    for (int t = 0; t < fs->nt; t++) {
+        lo = fmin(lo, jtj[t]);
+        hi = fmax(hi, jtj[t]);
+    }
+    if (exact)
+        ed_log(1,
+               "  precond: Gauss-Newton diagonal (exact, one solve per marker coordinate) in "
+               "%.3g s; diag(J^T J) in [%.3e, %.3e]",
+               ed_now() - t0, lo, hi);
+    else
+        ed_log(1,
+               "  precond: Gauss-Newton diagonal (%d Rademacher probes per sample) in %.3g s; "
+               "diag(J^T J) in [%.3e, %.3e]",
+               R->o->precond_probes, ed_now() - t0, lo, hi);
+    return 0;
+}
+
+/* The descent direction at k: g, or M^-1 g under --precond. */
+static void direction(ed_fit_run *R, ed_gn_precond *P, double *dir)
+{
+    ed_fit_state *fs = &R->fs;
+    if (R->o->precond == ED_PRECOND_NONE) {
+        memcpy(dir, R->g, sizeof(double) * (size_t)fs->nt);
+        return;
+    }
+    const ed_dataset *ds = fs->sys->ds;
+    ed_gn_precond_apply(P, fs->sys->mesh, &fs->reg, ds->kmin, ds->kmax, R->k, R->g, dir);
+    if (P->last_rel_res > P->tol)
+        ed_log(2, "  precond: CG stopped at %d iterations, relative residual %.3g", P->last_iters,
+               P->last_rel_res);
+}
+
 int fit_gd(ed_fit_run *R)
 {
     ed_fit_state *fs = &R->fs;
@@ -59,28 +103,59 @@ int fit_gd(ed_fit_run *R)
     double floor_k = 0.01 * fs->sys->ds->kmin;
     ed_err *err = R->err;
 
-    if (fs_gradient(fs, k, g, err) < 0)
+    double *dir = malloc(sizeof(double) * (size_t)nt);
+    double *jtj = calloc((size_t)nt, sizeof(double));
+    ed_gn_precond P;
+    memset(&P, 0, sizeof P);
+    if (!dir || !jtj) {
+        free(dir);
+        free(jtj);
+        return ed_errf(err, "out of memory");
+    }
+    if (o->precond != ED_PRECOND_NONE && precond_setup(R, jtj, &P)) {
+        free(dir);
+        free(jtj);
+        ed_gn_precond_free(&P);
         return -1;
+    }
+    if (fs_gradient(fs, k, g, err) < 0) {
+        free(dir);
+        free(jtj);
+        ed_gn_precond_free(&P);
+        return -1;
+    }
+    direction(R, &P, dir);
     /* first step: the largest change of k is 10% of the largest k */
     double s = o->step0;
     if (!(s > 0)) {
         double gm = 0, km = 0;
         for (int t = 0; t < nt; t++) {
-            gm = fmax(gm, fabs(g[t]) * (g[t] < 0 ? ratio : 1.0));
+            gm = fmax(gm, fabs(dir[t]) * (dir[t] < 0 ? ratio : 1.0));
             km = fmax(km, fabs(k[t]));
         }
         s = gm > 0 ? 0.1 * km / gm : 1.0;
     }
     double s_cap = INFINITY;
     if (!o->exact && o->gamma_auto)
-        fit_estimate_gamma(R, 0.1 * s, ratio, floor_k); /* a typical (small) step */
+        fit_estimate_gamma(R, dir, 0.1 * s, ratio, floor_k); /* a typical (small) step */
     double gamma = o->exact ? 0 : R->gamma;
 
     double C = fs_objective(fs, k);
     ed_fit_checkpoint ck;
-    if (fs_checkpoint_alloc(&ck, fs, err))
+    if (fs_checkpoint_alloc(&ck, fs, err)) {
+        free(dir);
+        free(jtj);
+        ed_gn_precond_free(&P);
         return -1;
+    }
     double *k_ck = malloc(sizeof(double) * (size_t)nt);
+    if (!k_ck) {
+        fs_checkpoint_free(&ck);
+        free(dir);
+        free(jtj);
+        ed_gn_precond_free(&P);
+        return ed_errf(err, "out of memory");
+    }
     memcpy(k_ck, k, sizeof(double) * (size_t)nt);
     fs_checkpoint_save(&ck, fs);
     double misfit_ck = R->misfit_exact0, s_ck = s;
@@ -92,6 +167,7 @@ int fit_gd(ed_fit_run *R)
         fs->fwd_s = fs->adj_s = 0;
         char event[64] = "";
         fit_tau3_update(R, it, event, sizeof event);
+        direction(R, &P, dir); /* g may have changed (a redo, a tau3 step) */
         C = fs_objective(fs, k);
         double gn = 0;
         for (int t = 0; t < nt; t++)
@@ -106,11 +182,19 @@ int fit_gd(ed_fit_run *R)
         /* eq. 12 (gamma = 0 gives eq. 10/11); the loosening never allows a
          * rise of more than 10% of the objective in one step */
         double loose = fmin(gamma * gn * resid, 0.1 * C);
+        double r_it = ratio; /* this iteration's step_up / step */
         for (; bt <= o->max_backtracks; bt++) {
-            take_step(nt, k, g, s, s * ratio, floor_k, kt);
+            take_step(nt, k, dir, s, s * r_it, floor_k, kt);
+            double dec = predicted_decrease(nt, k, kt, g);
+            if (!(dec > 0) && r_it != 1) {
+                /* with M^-1 g, the dual step's scaling D need not keep
+                 * g . D M^-1 g > 0: then this iteration steps without it */
+                r_it = 1;
+                take_step(nt, k, dir, s, s, floor_k, kt);
+                dec = predicted_decrease(nt, k, kt, g);
+            }
             if (fs_forward_trial(fs, kt, &Ct, err))
                 goto fail;
-            double dec = predicted_decrease(nt, k, kt, g);
             if (isfinite(Ct) && Ct < C - o->armijo * dec + loose) {
                 accepted = 1;
                 break;
@@ -184,7 +268,7 @@ int fit_gd(ed_fit_run *R)
         if (backtrack && o->exact) {
             snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
                      "line search found no decrease (step %.3g)", s);
-            fit_emit_row(R, it, Ct, NAN, g, s, s * ratio, bt, event);
+            fit_emit_row(R, it, Ct, NAN, g, s, s * r_it, bt, event);
             R->res->iters = it;
             break;
         }
@@ -267,7 +351,7 @@ int fit_gd(ed_fit_run *R)
          * the 3 halvings before the step of 0; a backtrack row the redo's step */
         double row_s = stale && !backtrack ? s_start : s;
         int row_bt = stale ? bt + 1 : bt;
-        if (fit_emit_row(R, it, C_now, obj_exact, g, row_s, row_s * ratio, row_bt, event)) {
+        if (fit_emit_row(R, it, C_now, obj_exact, g, row_s, row_s * r_it, row_bt, event)) {
             R->res->iters = it;
             snprintf(R->res->stop_reason, sizeof R->res->stop_reason, "stopped by the caller");
             break;
@@ -282,5 +366,8 @@ fail:
 done:
     fs_checkpoint_free(&ck);
     free(k_ck);
+    free(dir);
+    free(jtj);
+    ed_gn_precond_free(&P);
     return rc;
 }

@@ -458,7 +458,7 @@ int fit_lbfgs(ed_fit_run *R)
         }
         memcpy(c.g_wd, R->g, sizeof(double) * (size_t)nt);
         if (o->gamma_auto)
-            fit_estimate_gamma(R, 1e-3, 1.0, c.floor_k);
+            fit_estimate_gamma(R, R->g, 1e-3, 1.0, c.floor_k);
         fs_checkpoint_restore(&c.acc, fs);
     }
     int stalls = 0;
