@@ -57,7 +57,8 @@ static void help(void)
         "                      gradient descent's direction: the gradient (default, the\n"
         "                      paper's Algorithm 1) or M^-1 g, M = diag(J^T J) + the\n"
         "                      regularizer's Hessian (Gauss-Newton diagonal, from exact\n"
-        "                      adjoint solves at the start; docs/methods.md)\n"
+        "                      adjoint solves at the start; docs/methods.md); with\n"
+        "                      --lbfgs, L-BFGS in variables scaled by diag(M)^-1/2\n"
         "  --precond-probes N  gn-diag: diag(J^T J) exact for samples with up to N marker\n"
         "                      coordinates, else N random probes per sample (default 256)\n"
         "  --grad-check on|off inexact methods: at each watchdog check, also the exact\n"
@@ -269,8 +270,8 @@ int cmd_fit(int argc, char **argv)
         o.grad_check = grad_check;
     if (precond && (o.precond = ed_precond_parse(precond)) < 0)
         ed_die("fit: --precond expects none or gn-diag, got '%s'", precond);
-    if (o.precond != ED_PRECOND_NONE && o.update != ED_UPD_GD)
-        ed_die("fit: --precond %s applies to gradient descent only (not --lbfgs or sqp)", precond);
+    if (o.precond != ED_PRECOND_NONE && o.update == ED_UPD_SQP)
+        ed_die("fit: --precond %s applies to gradient descent and L-BFGS (not sqp)", precond);
     if (precond_probes > 0) {
         if (o.precond != ED_PRECOND_GN_DIAG)
             ed_die("fit: --precond-probes applies to --precond gn-diag only");

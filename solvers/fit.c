@@ -186,6 +186,31 @@ void fit_estimate_gamma(ed_fit_run *R, const double *dir, double s, double ratio
     fs->fwd_s = fs->adj_s = 0;
 }
 
+int fit_precond_jtj(ed_fit_run *R, double *jtj)
+{
+    ed_fit_state *fs = &R->fs;
+    double t0 = ed_now();
+    int exact;
+    if (fs_gn_jtj_diag(fs, R->k, R->o->precond_probes, jtj, &exact, R->err))
+        return -1;
+    double lo = INFINITY, hi = 0;
+    for (int t = 0; t < fs->nt; t++) {
+        lo = fmin(lo, jtj[t]);
+        hi = fmax(hi, jtj[t]);
+    }
+    if (exact)
+        ed_log(1,
+               "  precond: Gauss-Newton diagonal (exact, one solve per marker coordinate) in "
+               "%.3g s; diag(J^T J) in [%.3e, %.3e]",
+               ed_now() - t0, lo, hi);
+    else
+        ed_log(1,
+               "  precond: Gauss-Newton diagonal (%d Rademacher probes per sample) in %.3g s; "
+               "diag(J^T J) in [%.3e, %.3e]",
+               R->o->precond_probes, ed_now() - t0, lo, hi);
+    return 0;
+}
+
 int fit_double_inner_iters(ed_fit_run *R)
 {
     ed_fit_state *fs = &R->fs;
@@ -269,10 +294,8 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     int nt = sys->mesh->nt;
     if (o->iters <= 0 && !(o->time_limit > 0))
         return ed_errf(err, "fit: the budget is zero (give --iters N > 0 or --time-limit S > 0)");
-    if (o->precond != ED_PRECOND_NONE && o->update != ED_UPD_GD)
-        return ed_errf(err,
-                       "fit: --precond %s applies to gradient descent only (not --lbfgs or "
-                       "sqp)",
+    if (o->precond != ED_PRECOND_NONE && o->update == ED_UPD_SQP)
+        return ed_errf(err, "fit: --precond %s applies to gradient descent and L-BFGS (not sqp)",
                        ed_precond_name(o->precond));
     if (o->threads > 0)
         omp_set_num_threads(o->threads);

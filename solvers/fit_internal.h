@@ -69,6 +69,10 @@ double fit_reg(const ed_fit_run *R, const double *k);
  * along -dir (the gradient, or gradient descent's preconditioned one). */
 void fit_estimate_gamma(ed_fit_run *R, const double *dir, double s, double ratio, double floor_k);
 
+/* --precond gn-diag: diag(J^T J) at R->k into jtj (nt), from the exact
+ * states that the fit starts from (gn_precond.h), with a log line; its
+ * time counts in the first iteration's. */
+int fit_precond_jtj(ed_fit_run *R, double *jtj);
 int fit_gd(ed_fit_run *R);
 int fit_lbfgs(ed_fit_run *R);
 

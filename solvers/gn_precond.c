@@ -171,6 +171,21 @@ void ed_gn_precond_free(ed_gn_precond *P)
     P->diag = P->r = P->z = P->p = P->q = NULL;
 }
 
+double ed_gn_precond_diag(const ed_mesh *m, const ed_reg *reg, double kmin, double kmax,
+                          const double *k, const double *jtj, double *diag)
+{
+    ed_regularizer_hess_diag(m, reg, kmin, kmax, k, diag);
+    double dmax = 0;
+    for (int t = 0; t < m->nt; t++) {
+        diag[t] += jtj[t];
+        dmax = fmax(dmax, diag[t]);
+    }
+    double delta = dmax > 0 ? 1e-9 * dmax : 1.0;
+    for (int t = 0; t < m->nt; t++)
+        diag[t] += delta;
+    return delta;
+}
+
 /* y = M v */
 static void apply_m(const ed_gn_precond *P, const ed_mesh *m, const ed_reg *reg, double kmin,
                     double kmax, const double *k, double delta, const double *v, double *y)
@@ -193,15 +208,7 @@ void ed_gn_precond_apply(ed_gn_precond *P, const ed_mesh *m, const ed_reg *reg, 
 {
     int nt = P->nt;
     double *r = P->r, *z = P->z, *p = P->p, *q = P->q, *dg = P->diag;
-    ed_regularizer_hess_diag(m, reg, kmin, kmax, k, dg);
-    double dmax = 0;
-    for (int t = 0; t < nt; t++) {
-        dg[t] += P->jtj[t];
-        dmax = fmax(dmax, dg[t]);
-    }
-    double delta = dmax > 0 ? 1e-9 * dmax : 1.0;
-    for (int t = 0; t < nt; t++)
-        dg[t] += delta;
+    double delta = ed_gn_precond_diag(m, reg, kmin, kmax, k, P->jtj, dg);
     memset(out, 0, sizeof(double) * (size_t)nt);
     memcpy(r, g, sizeof(double) * (size_t)nt);
     double bn = sqrt(dot(nt, g, g));

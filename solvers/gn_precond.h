@@ -42,6 +42,10 @@ int ed_gn_jtj_diag(const ed_system *sys, ed_direct_ctx *ctx, double *const *x, c
                    int J, int probes, unsigned long seed, int nthreads, double *jtj, int *exact,
                    ed_err *err);
 
+/* diag (nt) = the diagonal of M at k under reg; returns its delta. */
+double ed_gn_precond_diag(const ed_mesh *m, const ed_reg *reg, double kmin, double kmax,
+                          const double *k, const double *jtj, double *diag);
+
 typedef struct {
     int nt;
     const double *jtj;     /* diag(J^T J), borrowed */

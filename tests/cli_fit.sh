@@ -79,8 +79,17 @@ for m in type1-inexact type2-inexact type3-inexact; do
     ok check_run "$T/gn-$m" 20
     ok grep -q "precond: Gauss-Newton diagonal (293 Rademacher probes per sample)" "$T/gn-$m.log"
 done
-"$ED" compare "$T/gn1" "$T/gn-type2-inexact" >"$T/gn.cmp"
-ok grep -q "type2-inexact+gn-diag" "$T/gn.cmp"
+# with --lbfgs: L-BFGS in the variables k / (scale w), w = diag(M)^-1/2
+for m in type1-exact type2-inexact; do
+    "$ED" fit "$T/c4" --method $m --lbfgs --precond gn-diag --iters 30 --P 5 \
+        -o "$T/gn-$m-lbfgs" 2>"$T/gn-$m-lbfgs.log"
+    ok test $? -eq 0
+    ok check_run "$T/gn-$m-lbfgs" 20
+    ok grep -q "precond: Gauss-Newton diagonal" "$T/gn-$m-lbfgs.log"
+done
+"$ED" compare "$T/gn1" "$T/gn-type2-inexact" "$T/gn-type2-inexact-lbfgs" >"$T/gn.cmp"
+ok grep -q "type2-inexact+gn-diag " "$T/gn.cmp"
+ok grep -q "type2-inexact+lbfgs+gn-diag " "$T/gn.cmp"
 for m in type1-exact type1-inexact type2-inexact; do
     "$ED" fit "$T/c4" --method $m --lbfgs --iters 30 --P 5 -o "$T/$m-lbfgs" -q
     ok test $? -eq 0
@@ -594,7 +603,6 @@ ok refuse --method type1-exact --forward magic
 ok refuse --method type2-inexact --lbfgs --lbfgs-max-dk -0.1
 ok refuse --method type1-exact --time-limit 0
 ok refuse --method type1-exact --precond jacobi
-ok refuse --method type1-exact --precond gn-diag --lbfgs
 ok refuse --method sqp-ipopt --precond gn-diag
 ok refuse --method type1-exact --precond-probes 10
 ok refuse --method type1-exact --precond gn-diag --precond-probes 0

@@ -50,34 +50,6 @@ int ed_fit_cap_regrow(const ed_fit_opts *o)
     return o->cap_regrow && inexact_gd(o);
 }
 
-/* --precond gn-diag: diag(J^T J) at k from the exact states that the fit
- * starts from (gn_precond.h); its time counts in the first iteration's. */
-static int precond_setup(ed_fit_run *R, double *jtj, ed_gn_precond *P)
-{
-    ed_fit_state *fs = &R->fs;
-    double t0 = ed_now();
-    int exact;
-    if (fs_gn_jtj_diag(fs, R->k, R->o->precond_probes, jtj, &exact, R->err) ||
-        ed_gn_precond_init(P, fs->nt, jtj, R->err))
-        return -1;
-    double lo = INFINITY, hi = 0;
-    for (int t = 0; t < fs->nt; t++) {
-        lo = fmin(lo, jtj[t]);
-        hi = fmax(hi, jtj[t]);
-    }
-    if (exact)
-        ed_log(1,
-               "  precond: Gauss-Newton diagonal (exact, one solve per marker coordinate) in "
-               "%.3g s; diag(J^T J) in [%.3e, %.3e]",
-               ed_now() - t0, lo, hi);
-    else
-        ed_log(1,
-               "  precond: Gauss-Newton diagonal (%d Rademacher probes per sample) in %.3g s; "
-               "diag(J^T J) in [%.3e, %.3e]",
-               R->o->precond_probes, ed_now() - t0, lo, hi);
-    return 0;
-}
-
 /* The descent direction at k: g, or M^-1 g under --precond. */
 static void direction(ed_fit_run *R, ed_gn_precond *P, double *dir)
 {
@@ -112,7 +84,8 @@ int fit_gd(ed_fit_run *R)
         free(jtj);
         return ed_errf(err, "out of memory");
     }
-    if (o->precond != ED_PRECOND_NONE && precond_setup(R, jtj, &P)) {
+    if (o->precond != ED_PRECOND_NONE &&
+        (fit_precond_jtj(R, jtj) || ed_gn_precond_init(&P, nt, jtj, err))) {
         free(dir);
         free(jtj);
         ed_gn_precond_free(&P);

@@ -26,8 +26,12 @@ typedef struct {
     /* trial points may move k by at most max_dk_frac max|k| of the
      * accepted point (0: no cap), see step_too_long */
     double max_dk_frac;
-    /* libLBFGS works on u = k / scale (see lbfgs_scale); kbuf holds k */
+    /* libLBFGS works on u = k / (scale w) (see lbfgs_scale); kbuf holds k */
     double scale;
+    /* --precond gn-diag: w_t = sqrt(max diag(M) / diag(M)_t) at k0
+     * (gn_precond.h), L-BFGS's diagonal preconditioning as a change of
+     * variables; NULL: w = 1 */
+    double *w;
     double *kbuf;
     /* the point that libLBFGS's line search starts from (see
      * armijo_rejects): its objective, k and gradient in k; have_acc is 0
@@ -100,9 +104,21 @@ static double max_abs(const double *v, int n)
  * step_too_long instead). Exact methods and Newton forwards keep
  * scale 1: A Newton steps from a warm start do follow a large step (and on
  * the small teddy type1-inexact --lbfgs did worse with the scale). */
-static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g, int n,
-                          double frac)
+static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g, const double *w,
+                          int n, double frac)
 {
+    if (w) {
+        /* scaled variables (--precond): the first step changes k_t by
+         * scale w_t^2 g_t / |w g|, at most frac max|k|, for every method,
+         * since w's own size is arbitrary */
+        double wgm = 0, wg2 = 0;
+        for (int t = 0; t < n; t++) {
+            wgm = fmax(wgm, fabs(w[t] * w[t] * g[t]));
+            wg2 += w[t] * w[t] * g[t] * g[t];
+        }
+        double s = frac * max_abs(k, n) * sqrt(wg2) / wgm;
+        return wgm > 0 && isfinite(s) && s > 0 ? s : 1.0;
+    }
     if (!inexact_chebyshev(o))
         return 1.0;
     double gm = max_abs(g, n), g2 = 0;
@@ -110,6 +126,12 @@ static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g
         g2 += g[t] * g[t];
     double s = frac * max_abs(k, n) * sqrt(g2) / gm;
     return gm > 0 && isfinite(s) && s > 0 ? s : 1.0;
+}
+
+/* k_t / u_t */
+static double var_scale(const lbfgs_ctx *c, int t)
+{
+    return c->w ? c->scale * c->w[t] : c->scale;
 }
 
 /* Under an inexact Chebyshev forward, a trial point whose k differs from
@@ -270,7 +292,7 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
         return rejected(g, n); /* the short search is over: libLBFGS gives up */
     R->res->lbfgs_evaluations++;
     for (int t = 0; t < n; t++)
-        k[t] = c->scale * u[t];
+        k[t] = var_scale(c, t) * u[t];
     int reject = step_too_long(c, k, n);
     for (int t = 0; t < n && !reject; t++)
         reject = !(k[t] >= c->floor_k); /* outside the physical range */
@@ -303,7 +325,7 @@ static lbfgsfloatval_t evaluate(void *inst, const lbfgsfloatval_t *u, lbfgsfloat
     if (!c->have_acc)
         remember_accepted(c, C, k, g, n, 1);
     for (int t = 0; t < n; t++)
-        g[t] *= c->scale; /* dC/du */
+        g[t] *= var_scale(c, t); /* dC/du */
     return C;
 }
 
@@ -350,8 +372,8 @@ static int progress(void *inst, const lbfgsfloatval_t *u, const lbfgsfloatval_t 
     /* the last evaluation was at the accepted point */
     fs_checkpoint_save(&c->acc, fs);
     for (int t = 0; t < n; t++) {
-        R->k[t] = c->scale * u[t];
-        R->g[t] = gu[t] / c->scale;
+        R->k[t] = var_scale(c, t) * u[t];
+        R->g[t] = gu[t] / var_scale(c, t);
     }
     remember_accepted(c, fx, R->k, R->g, n, 0);
     c->it++;
@@ -420,6 +442,32 @@ double ed_fit_lbfgs_max_dk(const ed_fit_opts *o)
     return inexact_chebyshev(o) ? LBFGS_STEP_FRAC : 0;
 }
 
+/* --precond gn-diag under L-BFGS: the variables' scale w from diag(M) at k0
+ * (the tau3 of the start; a later tau3 step keeps w). */
+static int precond_weights(lbfgs_ctx *c)
+{
+    ed_fit_run *R = c->R;
+    ed_fit_state *fs = &R->fs;
+    const ed_dataset *ds = fs->sys->ds;
+    int nt = fs->nt;
+    double *jtj = calloc((size_t)nt, sizeof(double));
+    c->w = malloc(sizeof(double) * (size_t)nt);
+    if (!jtj || !c->w) {
+        free(jtj);
+        return ed_errf(R->err, "out of memory");
+    }
+    if (fit_precond_jtj(R, jtj)) {
+        free(jtj);
+        return -1;
+    }
+    ed_gn_precond_diag(fs->sys->mesh, &fs->reg, ds->kmin, ds->kmax, R->k, jtj, c->w);
+    double dmax = max_abs(c->w, nt);
+    for (int t = 0; t < nt; t++)
+        c->w[t] = sqrt(dmax / c->w[t]);
+    free(jtj);
+    return 0;
+}
+
 int fit_lbfgs(ed_fit_run *R)
 {
     ed_fit_state *fs = &R->fs;
@@ -449,7 +497,11 @@ int fit_lbfgs(ed_fit_run *R)
         goto done;
     }
     memcpy(c.k_wd, R->k, sizeof(double) * (size_t)nt);
-    if (!o->exact) {
+    if (o->precond != ED_PRECOND_NONE && precond_weights(&c)) {
+        rc = -1;
+        goto done;
+    }
+    if (!o->exact || c.w) {
         /* the gradient at the start, for lbfgs_scale; L-BFGS's line search
          * uses the plain inexact objective, gamma is estimated for the record */
         if (fs_gradient(fs, R->k, R->g, R->err) < 0) {
@@ -457,7 +509,7 @@ int fit_lbfgs(ed_fit_run *R)
             goto done;
         }
         memcpy(c.g_wd, R->g, sizeof(double) * (size_t)nt);
-        if (o->gamma_auto)
+        if (!o->exact && o->gamma_auto)
             fit_estimate_gamma(R, R->g, 1e-3, 1.0, c.floor_k);
         fs_checkpoint_restore(&c.acc, fs);
     }
@@ -473,12 +525,12 @@ int fit_lbfgs(ed_fit_run *R)
         p.ftol = o->armijo;
         /* R->g: the gradient at R->k (the last accepted point, or the
          * watchdog checkpoint after a long-range backtrack) */
-        c.scale = lbfgs_scale(o, R->k, R->g, nt, frac);
+        c.scale = lbfgs_scale(o, R->k, R->g, c.w, nt, frac);
         /* libLBFGS stops at |g_u| / max(1, |u|) < epsilon, which is
          * scale^2 |g| / |k| in k: the same test on k (for |k| >= 1) */
         p.epsilon = 1e-10 * c.scale * c.scale;
         for (int t = 0; t < nt; t++)
-            kv[t] = R->k[t] / c.scale;
+            kv[t] = R->k[t] / var_scale(&c, t);
         fs_checkpoint_restore(&c.acc, fs);
         int it_before = c.it;
         lbfgsfloatval_t fx;
@@ -578,6 +630,7 @@ int fit_lbfgs(ed_fit_run *R)
     }
 done:
     lbfgs_free(kv);
+    free(c.w);
     free(c.k_wd);
     free(c.g_wd);
     free(c.kbuf);
