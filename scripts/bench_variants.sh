@@ -343,6 +343,44 @@ for gname, members in groups:
         rows.append(t)
     emit(rows)
 
+# The paper's central claim, pair by pair (section 6, Fig. 5): does the
+# inexact twin reach its exact twin's final exact objective (within 10%)
+# sooner than the exact twin does? Also type3-inexact against type1-exact
+# (Fig. 5d). Per group that holds both members of a pair.
+claims = []
+for gname, members in groups:
+    lab = dict(lr.split("=", 1) for lr in members.split())
+    for ex, inx in (("type1-exact", "type1-inexact"), ("type2-exact", "type2-inexact"),
+                    ("type3-exact", "type3-inexact"), ("type1-exact", "type3-inexact")):
+        if ex not in lab or inx not in lab:
+            continue
+        a, b = data[lab[ex]], data[lab[inx]]
+        cf = a["s"].get("obj_exact_final")
+        if not isinstance(cf, (int, float)) or not math.isfinite(cf):
+            continue
+        bound = 1.1 * cf
+        t_ex = next((t for t, c in a["exact"] if c <= bound), None)
+        t_in = next((t for t, c in b["exact"] if c <= bound), None)
+        per = lambda v: (v["s"].get("time_s") or 0) / max(1, v["s"].get("iterations") or 1)
+        claims.append([gname, "%s vs %s" % (inx, ex), "%.4e" % cf, fnum(t_ex, "%.1f"),
+                       fnum(t_in, "%.1f") if t_in is not None else "not reached",
+                       "yes" if t_in is not None and t_ex is not None and t_in < t_ex else "no",
+                       "%d / %d" % (b["s"].get("iterations") or 0, a["s"].get("iterations") or 0),
+                       "%.2f / %.2f" % (per(b), per(a))])
+if claims:
+    md.append("## Inexact against exact (the central claim)")
+    md.append("")
+    md.append("| group | pair | exact twin's final obj_exact | its time to 1.1x that (s) | "
+              "inexact's time to 1.1x that (s) | inexact sooner | iterations (inexact / exact) | "
+              "s per iteration (inexact / exact) |")
+    md.append("|---|---|---:|---:|---:|---|---:|---:|")
+    for c in claims:
+        md.append("| " + " | ".join(c) + " |")
+    md.append("")
+    md.append("An inexact run's obj_exact exists at its watchdog checks only (every P iterations), "
+              "so its time is an upper bound at that resolution.")
+    md.append("")
+
 md.append("## Notes")
 md.append("")
 md.append("- final / best obj_exact: the run's last and smallest exact objective. Inexact methods "

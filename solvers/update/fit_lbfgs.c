@@ -573,6 +573,8 @@ int fit_lbfgs(ed_fit_run *R)
             char ev[32];
             double Ce = watchdog_check(&c, ev, sizeof ev);
             fit_pending_check(R, Ce, ev);
+            if (fit_budget_done(R, Ce))
+                break; /* the target, met at this check (or the time limit) */
         }
         int nan_backtrack = c.first_failed && !o->exact; /* inexact: back to the checkpoint */
         if (nan_backtrack || c.watchdog_failed || (!o->exact && !progress_made && ++stalls >= 2)) {
