@@ -9,6 +9,7 @@
 #   lbfgs  the same six methods with --lbfgs
 #   precond  the same six methods with --precond gn-diag (gradient descent
 #          along the Gauss-Newton diagonal's M^-1 g)
+#   precond-lbfgs  the six with --lbfgs --precond gn-diag
 #   eta    type2-inexact with --eta 0, 0.9, 1 and opt
 #   dual   type2-inexact with --dual-step off, on (ratio 1.5) and --dual-ratio 3
 #   gamma  type2-inexact with --gamma auto and 0 (the strict Armijo condition)
@@ -96,6 +97,12 @@ RUNS=(
     "type2-inexact-gn|--method type2-inexact --precond gn-diag"
     "type3-exact-gn|--method type3-exact --precond gn-diag"
     "type3-inexact-gn|--method type3-inexact --precond gn-diag"
+    "type1-exact-lbfgs-gn|--method type1-exact --lbfgs --precond gn-diag"
+    "type1-inexact-lbfgs-gn|--method type1-inexact --lbfgs --precond gn-diag"
+    "type2-exact-lbfgs-gn|--method type2-exact --lbfgs --precond gn-diag"
+    "type2-inexact-lbfgs-gn|--method type2-inexact --lbfgs --precond gn-diag"
+    "type3-exact-lbfgs-gn|--method type3-exact --lbfgs --precond gn-diag"
+    "type3-inexact-lbfgs-gn|--method type3-inexact --lbfgs --precond gn-diag"
     "type2-inexact-eta0|--method type2-inexact --eta 0"
     "type2-inexact-eta0.9|--method type2-inexact --eta 0.9"
     "type2-inexact-eta1|--method type2-inexact --eta 1"
@@ -110,6 +117,7 @@ GROUPS_=(
     "pairs|type1-exact=type1-exact type1-inexact=type1-inexact type2-exact=type2-exact type2-inexact=type2-inexact type3-exact=type3-exact type3-inexact=type3-inexact"
     "lbfgs|type1-exact=type1-exact-lbfgs type1-inexact=type1-inexact-lbfgs type2-exact=type2-exact-lbfgs type2-inexact=type2-inexact-lbfgs type3-exact=type3-exact-lbfgs type3-inexact=type3-inexact-lbfgs"
     "precond|type1-exact=type1-exact-gn type1-inexact=type1-inexact-gn type2-exact=type2-exact-gn type2-inexact=type2-inexact-gn type3-exact=type3-exact-gn type3-inexact=type3-inexact-gn"
+    "precond-lbfgs|type1-exact=type1-exact-lbfgs-gn type1-inexact=type1-inexact-lbfgs-gn type2-exact=type2-exact-lbfgs-gn type2-inexact=type2-inexact-lbfgs-gn type3-exact=type3-exact-lbfgs-gn type3-inexact=type3-inexact-lbfgs-gn"
     "eta|eta-0=type2-inexact-eta0 eta-0.9=type2-inexact-eta0.9 eta-1=type2-inexact-eta1 eta-opt=type2-inexact"
     "dual|dual-off=type2-inexact-dual-off dual-on-ratio1.5=type2-inexact dual-on-ratio3=type2-inexact-dual-ratio3"
     "gamma|gamma-auto=type2-inexact gamma-0=type2-inexact-gamma0"
@@ -129,7 +137,7 @@ if [ -n "${BENCH_VARIANTS_GROUPS:-}" ]; then
                 found=1
             fi
         done
-        [ $found = 1 ] || die "BENCH_VARIANTS_GROUPS: unknown group '$want' (pairs, lbfgs, precond, eta, dual, gamma, refresh, regrow)"
+        [ $found = 1 ] || die "BENCH_VARIANTS_GROUPS: unknown group '$want' (pairs, lbfgs, precond, precond-lbfgs, eta, dual, gamma, refresh, regrow)"
     done
     GROUPS_=("${sel[@]}")
 fi
