@@ -294,6 +294,8 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     int nt = sys->mesh->nt;
     if (o->iters <= 0 && !(o->time_limit > 0))
         return ed_errf(err, "fit: the budget is zero (give --iters N > 0 or --time-limit S > 0)");
+    if (o->precond != ED_PRECOND_NONE && o->precond_probes < 1)
+        return ed_errf(err, "fit: --precond-probes must be >= 1 (got %d)", o->precond_probes);
     if (o->precond != ED_PRECOND_NONE && o->update == ED_UPD_SQP)
         return ed_errf(err, "fit: --precond %s applies to gradient descent and L-BFGS (not sqp)",
                        ed_precond_name(o->precond));

@@ -36,8 +36,9 @@ typedef struct {
                            state (the objective refresh of fit_gd.c) */
     int cap_regrow;     /* inexact gradient descent: each watchdog pass doubles the step
                            cap that a long-range backtrack left (fit_gd.c) */
-    int precond;        /* gradient descent's direction: ED_PRECOND_NONE (g, Algorithm 1)
-                           or ED_PRECOND_GN_DIAG (M^-1 g, gn_precond.h) */
+    int precond;        /* ED_PRECOND_NONE (Algorithm 1's g) or ED_PRECOND_GN_DIAG:
+                           gradient descent along M^-1 g, L-BFGS in variables scaled
+                           by diag(M)^-1/2 (gn_precond.h); not sqp */
     int precond_probes; /* gn-diag: marker coordinates per sample up to which diag(J^T J)
                            is exact; above, this many Rademacher probes */
     int grad_check;     /* inexact methods: at each watchdog check, also the exact

@@ -98,7 +98,12 @@ int ed_gn_jtj_diag(const ed_system *sys, ed_direct_ctx *ctx, double *const *x, c
                    ed_err *err)
 {
     int nt = sys->mesh->nt;
+    if (probes < 1)
+        return ed_errf(err, "Gauss-Newton diagonal: %d probes (need >= 1)", probes);
+    /* at most one thread per CHOLMOD common object of ctx */
     int chunk = nthreads > 0 ? nthreads : 1;
+    if (chunk > ctx->nthreads)
+        chunk = ctx->nthreads > 0 ? ctx->nthreads : 1;
     if (chunk > J)
         chunk = J > 0 ? J : 1;
     double *d = malloc(sizeof(double) * (size_t)nt * (size_t)chunk);
@@ -237,4 +242,12 @@ void ed_gn_precond_apply(ed_gn_precond *P, const ed_mesh *m, const ed_reg *reg, 
     }
     P->last_iters = it;
     P->last_rel_res = rn / bn;
+    /* g . out = sum over the CG steps of a_i r_i . z_i > 0 in exact
+     * arithmetic; should rounding break it, the Jacobi step D^-1 g is a
+     * descent direction whatever happens */
+    if (!(dot(nt, g, out) > 0)) {
+        for (int t = 0; t < nt; t++)
+            out[t] = g[t] / dg[t];
+        P->last_iters = -1;
+    }
 }

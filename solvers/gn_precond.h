@@ -53,7 +53,8 @@ typedef struct {
     double *r, *z, *p, *q; /* CG work */
     double tol;            /* relative residual of the CG (default 1e-6) */
     int max_iters;         /* CG iterations (default 2000) */
-    int last_iters;        /* of the last apply */
+    int last_iters;        /* of the last apply (-1: its CG lost descent to rounding
+                              and the Jacobi step D^-1 g was returned) */
     double last_rel_res;   /* its final relative residual */
 } ed_gn_precond;
 
@@ -61,7 +62,8 @@ int ed_gn_precond_init(ed_gn_precond *P, int nt, const double *jtj, ed_err *err)
 void ed_gn_precond_free(ed_gn_precond *P);
 
 /* out = M^-1 g (see above) with R's Hessian at k under reg. A CG stopped by
- * max_iters still returns a descent direction (g.out > 0 for g != 0). */
+ * max_iters still returns a descent direction (g.out > 0 for g != 0); so
+ * does the fallback to D^-1 g, should rounding break that. */
 void ed_gn_precond_apply(ed_gn_precond *P, const ed_mesh *m, const ed_reg *reg, double kmin,
                          double kmax, const double *k, const double *g, double *out);
 

@@ -589,9 +589,9 @@ ok grep -q "expected one per tet" "$T/err"
 # makes it restart on the cube): a run with --target set just above a
 # middle check's exact objective ends at the row where the run without it
 # first met that value (the iterates before are the same)
-target_stop() { # target_stop NAME FIT-ARGS...
-    local name=$1
-    shift
+target_stop() { # target_stop NAME AT_RESTART(0|1) FIT-ARGS...
+    local name=$1 at_restart=$2
+    shift 2
     "$ED" fit "$T/c4" "$@" --iters 40 --P 5 --threads 1 -o "$T/$name-a" -q || return 1
     local tgt
     tgt=$(python3 - "$T/$name-a" <<'PY'
@@ -602,21 +602,23 @@ print("%.17g" % (ch[len(ch) // 2] * (1 + 1e-9)))
 PY
 ) || return 1
     "$ED" fit "$T/c4" "$@" --iters 40 --P 5 --threads 1 --target "$tgt" -o "$T/$name-b" -q || return 1
-    python3 - "$T/$name-a" "$T/$name-b" "$tgt" <<'PY'
+    python3 - "$T/$name-a" "$T/$name-b" "$tgt" "$at_restart" <<'PY'
 import csv, json, sys
 a = list(csv.DictReader(open(sys.argv[1] + "/iterations.csv")))
 b = list(csv.DictReader(open(sys.argv[2] + "/iterations.csv")))
-t = float(sys.argv[3])
-first = next(r["iter"] for r in a[1:] if r["obj_exact"] and float(r["obj_exact"]) <= t)
-restarts = sum("lbfgs-restart" in r["event"] for r in a[:int(first) + 1])
+t, at_restart = float(sys.argv[3]), sys.argv[4] == "1"
+row = next(r for r in a[1:] if r["obj_exact"] and float(r["obj_exact"]) <= t)
+first = row["iter"]
 stop = json.load(open(sys.argv[2] + "/summary.json"))["stop_reason"]
-print("target %.6e: met at iteration %s (%d restarts before), the run with --target ended at %s (%s)"
-      % (t, first, restarts, b[-1]["iter"], stop))
-sys.exit(0 if b[-1]["iter"] == first and stop.startswith("target") else 1)
+print("target %.6e: met at iteration %s (%s), the run with --target ended at %s (%s)"
+      % (t, first, row["event"], b[-1]["iter"], stop))
+# AT_RESTART: the check that meets it is the one after an L-BFGS restart
+sys.exit(0 if b[-1]["iter"] == first and stop.startswith("target") and
+         (not at_restart or "lbfgs-restart" in row["event"]) else 1)
 PY
 }
-ok target_stop tlb --method type2-inexact --lbfgs --A 16 --B 16
-ok target_stop tgd --method type2-inexact
+ok target_stop tlb 1 --method type2-inexact --lbfgs --A 16 --B 16
+ok target_stop tgd 0 --method type2-inexact
 
 # refusals: one line, status 2
 refuse() {

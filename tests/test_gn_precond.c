@@ -8,13 +8,16 @@
  * - the regularizer's Hessian-vector product matches a difference of its
  *   gradient, and its diagonal matches the product with unit vectors;
  * - the CG's direction solves M p = g to its tolerance and is one of
- *   descent, also when the CG is cut short. */
+ *   descent, also when the CG is cut short;
+ * - ed_fit steps along M^-1 g (gradient descent) and along diag(M)^-1 g
+ *   (L-BFGS's first step in its scaled variables). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "check.h"
 #include "eval_exact.h"
+#include "fit.h"
 #include "gn_precond.h"
 #include "objective.h"
 #include "problems.h"
@@ -98,7 +101,8 @@ int main(void)
     int exact1 = 0;
     CHECK(ed_gn_jtj_diag(&sys, &ev.dctx, x, k, J, 1 << 20, 1, 1, jtj1, &exact1, &err) == 0,
           "exact diag, 1 thread: %s", err.msg);
-    CHECK(memcmp(jtj, jtj1, sizeof(double) * nt) == 0, "diag(J^T J) depends on the threads");
+    CHECK(exact1 && memcmp(jtj, jtj1, sizeof(double) * nt) == 0,
+          "diag(J^T J) depends on the threads");
 
     /* against central differences of S x in k_t, for tets spread over the mesh */
     double worst = 0;
@@ -139,6 +143,11 @@ int main(void)
           "probed diag: %s", err.msg);
     for (int t = 0; t < nt; t++)
         diff[t] = est[t] - jtj[t];
+    double *est1 = calloc(nt, sizeof(double));
+    CHECK(ed_gn_jtj_diag(&sys, &ev.dctx, x, k, J, N, 7, 1, est1, &ex2, &err) == 0 &&
+              memcmp(est, est1, sizeof(double) * nt) == 0,
+          "probed diag(J^T J) depends on the threads");
+    free(est1);
     double herr = nrm(nt, diff) / nrm(nt, jtj), bound = 4 * sqrt(2.0 / N);
     CHECK(herr <= bound, "Hutchinson with %d probes: relative error %.3g > %.3g", N, herr, bound);
     printf("Hutchinson, %d probes per sample: relative error %.3f (bound %.3f)\n", N, herr, bound);
@@ -205,6 +214,66 @@ int main(void)
     CHECK(P.last_iters == 2 && P.last_rel_res > P.tol && dot(nt, g, p) > 0,
           "a CG cut at 2 iterations: residual %.3g, g . p = %.3g", P.last_rel_res, dot(nt, g, p));
     ed_gn_precond_free(&P);
+
+    /* ed_fit takes these directions: one iteration of exact gradient
+     * descent from k (dual step off, a small step0 that the Armijo test
+     * accepts at once and no floor clips) moves k by -1.25 step0 M^-1 g
+     * (1.25: step_growth), with g the exact gradient at k; L-BFGS's first
+     * step moves it along -w^2 g, w = diag(M)^-1/2 up to a constant (its
+     * variables are k / (scale w)) */
+    {
+        double Cg, *ge = calloc(nt, sizeof(double)), *pe = malloc(sizeof(double) * nt);
+        ev.warm = 0;
+        CHECK(ed_eval_exact_run(&ev, k, &Cg, ge, &err) == 0, "exact gradient: %s", err.msg);
+        CHECK(ed_gn_precond_init(&P, nt, jtj, &err) == 0, "precond init");
+        ed_gn_precond_apply(&P, &ds.mesh, &ds.reg, kmin, kmax, k, ge, pe);
+        double pm = 0, km = 0;
+        for (int t = 0; t < nt; t++) {
+            pm = fmax(pm, fabs(pe[t]));
+            km = fmax(km, k[t]);
+        }
+        ed_fit_opts o = ed_fit_defaults(ed_method_find("type1-exact"));
+        o.precond = ED_PRECOND_GN_DIAG;
+        o.precond_probes = 1 << 20; /* unit vectors: the jtj above */
+        o.iters = 1;
+        o.dual_step = 0;
+        o.step0 = 1e-3 * km / pm / 1.25;
+        o.threads = 2;
+        double *k1 = malloc(sizeof(double) * nt);
+        memcpy(k1, k, sizeof(double) * nt);
+        ed_fit_result fr;
+        CHECK(ed_fit(&sys, &o, k1, NULL, NULL, &fr, &err) == 0 && fr.iters == 1, "fit: %s",
+              err.msg);
+        for (int t = 0; t < nt; t++)
+            diff[t] = (k1[t] - k[t]) + 1.25 * o.step0 * pe[t];
+        double rel = nrm(nt, diff) / (1.25 * o.step0 * nrm(nt, pe));
+        CHECK(rel <= 1e-6, "gradient descent's step vs -1.25 step0 M^-1 g: %.3g", rel);
+        printf("gradient descent, first step against -s M^-1 g: relative difference %.2e\n", rel);
+
+        o.update = ED_UPD_LBFGS;
+        memcpy(k1, k, sizeof(double) * nt);
+        CHECK(ed_fit(&sys, &o, k1, NULL, NULL, &fr, &err) == 0 && fr.iters >= 1, "lbfgs: %s",
+              err.msg);
+        ed_gn_precond_diag(&ds.mesh, &ds.reg, kmin, kmax, k, jtj, hd);
+        double qq = 0, dq = 0;
+        for (int t = 0; t < nt; t++) {
+            pe[t] = ge[t] / hd[t]; /* w^2 g up to a constant */
+            qq += pe[t] * pe[t];
+            dq += (k1[t] - k[t]) * pe[t];
+        }
+        double a = -dq / qq;
+        for (int t = 0; t < nt; t++)
+            diff[t] = (k1[t] - k[t]) + a * pe[t];
+        /* iters = 1 ends after the first accepted step */
+        double rl = nrm(nt, diff) / (a * sqrt(qq));
+        CHECK(a > 0 && rl <= 1e-6, "L-BFGS's first step along -w^2 g: residual %.3g (a %.3g)", rl,
+              a);
+        printf("L-BFGS, first step against -w^2 g: relative residual %.2e\n", rl);
+        ed_gn_precond_free(&P);
+        free(ge);
+        free(pe);
+        free(k1);
+    }
 
     CHECK(ed_precond_parse("gn-diag") == ED_PRECOND_GN_DIAG && ed_precond_parse("none") == 0 &&
               ed_precond_parse("jacobi") < 0,

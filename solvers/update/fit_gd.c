@@ -60,7 +60,10 @@ static void direction(ed_fit_run *R, ed_gn_precond *P, double *dir)
     }
     const ed_dataset *ds = fs->sys->ds;
     ed_gn_precond_apply(P, fs->sys->mesh, &fs->reg, ds->kmin, ds->kmax, R->k, R->g, dir);
-    if (P->last_rel_res > P->tol)
+    if (P->last_iters < 0)
+        ed_log(1, "  precond: the CG's direction lost descent to rounding; the Jacobi step "
+                  "D^-1 g instead");
+    else if (P->last_rel_res > P->tol)
         ed_log(2, "  precond: CG stopped at %d iterations, relative residual %.3g", P->last_iters,
                P->last_rel_res);
 }
@@ -155,15 +158,26 @@ int fit_gd(ed_fit_run *R)
         /* eq. 12 (gamma = 0 gives eq. 10/11); the loosening never allows a
          * rise of more than 10% of the objective in one step */
         double loose = fmin(gamma * gn * resid, 0.1 * C);
-        double r_it = ratio; /* this iteration's step_up / step */
+        double r_it = ratio;   /* this iteration's step_up / step */
+        const double *d = dir; /* and its direction */
+        int pre = o->precond != ED_PRECOND_NONE;
         for (; bt <= o->max_backtracks; bt++) {
-            take_step(nt, k, dir, s, s * r_it, floor_k, kt);
+            take_step(nt, k, d, s, s * r_it, floor_k, kt);
             double dec = predicted_decrease(nt, k, kt, g);
-            if (!(dec > 0) && r_it != 1) {
+            if (pre && !(dec > 0) && r_it != 1) {
                 /* with M^-1 g, the dual step's scaling D need not keep
                  * g . D M^-1 g > 0: then this iteration steps without it */
                 r_it = 1;
-                take_step(nt, k, dir, s, s, floor_k, kt);
+                take_step(nt, k, d, s, s, floor_k, kt);
+                dec = predicted_decrease(nt, k, kt, g);
+            }
+            if (pre && !(dec > 0) && d != g) {
+                /* nor need the floor's clipping of some tets' steps keep
+                 * g . (k - kt) > 0 along M^-1 g; along g it does (every
+                 * clipped term is >= 0): this iteration steps along g, so
+                 * that the test below never accepts a rise */
+                d = g;
+                take_step(nt, k, d, s, s, floor_k, kt);
                 dec = predicted_decrease(nt, k, kt, g);
             }
             if (fs_forward_trial(fs, kt, &Ct, err))
@@ -324,7 +338,8 @@ int fit_gd(ed_fit_run *R)
          * the 3 halvings before the step of 0; a backtrack row the redo's step */
         double row_s = stale && !backtrack ? s_start : s;
         int row_bt = stale ? bt + 1 : bt;
-        if (fit_emit_row(R, it, C_now, obj_exact, g, row_s, row_s * r_it, row_bt, event)) {
+        double row_ratio = backtrack ? ratio : r_it; /* a redo starts with the dual step */
+        if (fit_emit_row(R, it, C_now, obj_exact, g, row_s, row_s * row_ratio, row_bt, event)) {
             R->res->iters = it;
             snprintf(R->res->stop_reason, sizeof R->res->stop_reason, "stopped by the caller");
             break;

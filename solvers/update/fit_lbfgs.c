@@ -527,7 +527,9 @@ int fit_lbfgs(ed_fit_run *R)
          * watchdog checkpoint after a long-range backtrack) */
         c.scale = lbfgs_scale(o, R->k, R->g, c.w, nt, frac);
         /* libLBFGS stops at |g_u| / max(1, |u|) < epsilon, which is
-         * scale^2 |g| / |k| in k: the same test on k (for |k| >= 1) */
+         * scale^2 |g| / |k| in k: the same test on k (for |k| >= 1). With
+         * --precond it is scale^2 |w g| / |k / w|, stricter (w >= 1): such
+         * a run ends by its budget or target rather than by this test */
         p.epsilon = 1e-10 * c.scale * c.scale;
         for (int t = 0; t < nt; t++)
             kv[t] = R->k[t] / var_scale(&c, t);
