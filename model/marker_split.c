@@ -3,20 +3,15 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* splitmix64: a well-mixed hash of (seed, vertex) */
-static unsigned long long mix(unsigned long long z)
-{
-    z += 0x9e3779b97f4a7c15ULL;
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-    return z ^ (z >> 31);
-}
+#include "splitmix.h"
 
 int ed_marker_heldout(unsigned long seed, double fraction, int v)
 {
     if (!(fraction > 0))
         return 0;
-    unsigned long long h = mix(mix((unsigned long long)seed) ^ (unsigned long long)v);
+    /* a hash of (seed, vertex) */
+    unsigned long long h =
+        ed_splitmix64(ed_splitmix64((unsigned long long)seed) ^ (unsigned long long)v);
     return (double)(h >> 11) * 0x1.0p-53 < fraction;
 }
 

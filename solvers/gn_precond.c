@@ -6,6 +6,8 @@
 
 #include <omp.h>
 
+#include "splitmix.h"
+
 int ed_precond_parse(const char *s)
 {
     if (strcmp(s, "none") == 0)
@@ -20,21 +22,13 @@ const char *ed_precond_name(int kind)
     return kind == ED_PRECOND_GN_DIAG ? "gn-diag" : "none";
 }
 
-static unsigned long long splitmix(unsigned long long z)
-{
-    z += 0x9e3779b97f4a7c15ULL;
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-    return z ^ (z >> 31);
-}
-
 /* +1 or -1 for (seed, sample, probe, coordinate), whatever the threads */
 static double rademacher(unsigned long seed, int sample, int probe, int c)
 {
-    unsigned long long h =
-        splitmix(splitmix(splitmix((unsigned long long)seed) ^ (unsigned long long)sample) ^
-                 (unsigned long long)probe);
-    return (splitmix(h ^ (unsigned long long)c) >> 63) ? 1.0 : -1.0;
+    unsigned long long h = ed_splitmix64(
+        ed_splitmix64(ed_splitmix64((unsigned long long)seed) ^ (unsigned long long)sample) ^
+        (unsigned long long)probe);
+    return (ed_splitmix64(h ^ (unsigned long long)c) >> 63) ? 1.0 : -1.0;
 }
 
 /* diag(J_j^T J_j) of one sample into d (nt, overwritten) */
