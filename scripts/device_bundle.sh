@@ -4,6 +4,7 @@
 # the dynamic loader and libc, so the host's glibc does not matter), and the
 # mesh cache (teddy mesh, skull image) so that nothing is meshed there.
 #   scripts/device_bundle.sh [TEDDY_TETS...]   -> .carry/bundle.tar.xz
+#   (teddy meshes of 49000 and 8000 tets by default)
 #   (BUNDLE_EXTRA_BINS: below)
 # On the GPU machine:  scripts/device_run.sh edbench ARGS...
 set -euo pipefail
@@ -17,7 +18,10 @@ HOST=${HOST_EDBENCH:-build/edbench}
 [ -x "$HOST" ] || make -s build >/dev/null
 CACHE=build/cache
 mkdir -p "$CACHE"
-for t in "${@:-49000}"; do
+# the small teddy (8000) is the one that device_layouts.sh's agree step fits
+sizes=("$@")
+[ ${#sizes[@]} -gt 0 ] || sizes=(49000 8000)
+for t in "${sizes[@]}"; do
     "$HOST" generate teddy --tets "$t" --samples 1 --cache "$CACHE" -o "$(mktemp -d)/t" --force -q
 done
 "$HOST" generate skull --tets 8000 --samples 1 --cache "$CACHE" -o "$(mktemp -d)/s" --force -q
