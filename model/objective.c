@@ -45,6 +45,12 @@ double ed_rel_l2_dist(const double *a, const double *ref, int n, double *ref_nor
     return den > 0 ? sqrt(num / den) : NAN;
 }
 
+/* R3's weight of face-adjacent pair p (eq. 17): the mean volume of its tets */
+static double pair_weight(const ed_mesh *m, int p)
+{
+    return 0.5 * (m->vol[m->pairs[2 * p]] + m->vol[m->pairs[2 * p + 1]]);
+}
+
 double ed_regularizer(const ed_mesh *m, const ed_reg *reg, double kmin, double kmax,
                       const double *k, double *grad)
 {
@@ -58,7 +64,7 @@ double ed_regularizer(const ed_mesh *m, const ed_reg *reg, double kmin, double k
     }
     for (int p = 0; p < m->npairs; p++) {
         int a = m->pairs[2 * p], b = m->pairs[2 * p + 1];
-        double w = 0.5 * (m->vol[a] + m->vol[b]), d = k[a] - k[b];
+        double w = pair_weight(m, p), d = k[a] - k[b];
         R3 += w * d * d;
         if (grad) {
             grad[a] += 2 * reg->tau3 * w * d;
@@ -81,7 +87,7 @@ void ed_regularizer_hvp(const ed_mesh *m, const ed_reg *reg, double kmin, double
         out[t] = reg_local_curvature(reg, kmin, kmax, k[t]) * v[t];
     for (int p = 0; p < m->npairs; p++) {
         int a = m->pairs[2 * p], b = m->pairs[2 * p + 1];
-        double w = 0.5 * (m->vol[a] + m->vol[b]), d = 2 * reg->tau3 * w * (v[a] - v[b]);
+        double d = 2 * reg->tau3 * pair_weight(m, p) * (v[a] - v[b]);
         out[a] += d;
         out[b] -= d;
     }
@@ -94,7 +100,7 @@ void ed_regularizer_hess_diag(const ed_mesh *m, const ed_reg *reg, double kmin, 
         diag[t] = reg_local_curvature(reg, kmin, kmax, k[t]);
     for (int p = 0; p < m->npairs; p++) {
         int a = m->pairs[2 * p], b = m->pairs[2 * p + 1];
-        double w = 2 * reg->tau3 * 0.5 * (m->vol[a] + m->vol[b]);
+        double w = 2 * reg->tau3 * pair_weight(m, p);
         diag[a] += w;
         diag[b] += w;
     }

@@ -198,16 +198,13 @@ int fit_precond_jtj(ed_fit_run *R, double *jtj)
         lo = fmin(lo, jtj[t]);
         hi = fmax(hi, jtj[t]);
     }
+    char how[64];
     if (exact)
-        ed_log(1,
-               "  precond: Gauss-Newton diagonal (exact, one solve per marker coordinate) in "
-               "%.3g s; diag(J^T J) in [%.3e, %.3e]",
-               ed_now() - t0, lo, hi);
+        snprintf(how, sizeof how, "exact, one solve per marker coordinate");
     else
-        ed_log(1,
-               "  precond: Gauss-Newton diagonal (%d Rademacher probes per sample) in %.3g s; "
-               "diag(J^T J) in [%.3e, %.3e]",
-               R->o->precond_probes, ed_now() - t0, lo, hi);
+        snprintf(how, sizeof how, "%d Rademacher probes per sample", R->o->precond_probes);
+    ed_log(1, "  precond: Gauss-Newton diagonal (%s) in %.3g s; diag(J^T J) in [%.3e, %.3e]", how,
+           ed_now() - t0, lo, hi);
     return 0;
 }
 

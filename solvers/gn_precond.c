@@ -140,20 +140,21 @@ int ed_gn_jtj_diag(const ed_system *sys, ed_direct_ctx *ctx, double *const *x, c
     return rc;
 }
 
-int ed_gn_precond_init(ed_gn_precond *P, int nt, const double *jtj, ed_err *err)
+int ed_gn_precond_init(ed_gn_precond *P, int nt, ed_err *err)
 {
     memset(P, 0, sizeof *P);
     P->nt = nt;
-    P->jtj = jtj;
     P->tol = 1e-6;
     P->max_iters = 2000;
     size_t b = sizeof(double) * (size_t)nt;
+    P->jtj = calloc((size_t)nt, sizeof(double));
+    P->dir = malloc(b);
     P->diag = malloc(b);
     P->r = malloc(b);
     P->z = malloc(b);
     P->p = malloc(b);
     P->q = malloc(b);
-    if (!P->diag || !P->r || !P->z || !P->p || !P->q) {
+    if (!P->jtj || !P->dir || !P->diag || !P->r || !P->z || !P->p || !P->q) {
         ed_gn_precond_free(P);
         return ed_errf(err, "out of memory");
     }
@@ -162,12 +163,14 @@ int ed_gn_precond_init(ed_gn_precond *P, int nt, const double *jtj, ed_err *err)
 
 void ed_gn_precond_free(ed_gn_precond *P)
 {
+    free(P->jtj);
+    free(P->dir);
     free(P->diag);
     free(P->r);
     free(P->z);
     free(P->p);
     free(P->q);
-    P->diag = P->r = P->z = P->p = P->q = NULL;
+    P->jtj = P->dir = P->diag = P->r = P->z = P->p = P->q = NULL;
 }
 
 double ed_gn_precond_diag(const ed_mesh *m, const ed_reg *reg, double kmin, double kmax,

@@ -48,7 +48,8 @@ double ed_gn_precond_diag(const ed_mesh *m, const ed_reg *reg, double kmin, doub
 
 typedef struct {
     int nt;
-    const double *jtj;     /* diag(J^T J), borrowed */
+    double *jtj;           /* diag(J^T J), zero after init: the caller fills it */
+    double *dir;           /* room for a direction, M^-1 g (the caller's use) */
     double *diag;          /* diag(M), for the CG's Jacobi step */
     double *r, *z, *p, *q; /* CG work */
     double tol;            /* relative residual of the CG (default 1e-6) */
@@ -58,7 +59,7 @@ typedef struct {
     double last_rel_res;   /* its final relative residual */
 } ed_gn_precond;
 
-int ed_gn_precond_init(ed_gn_precond *P, int nt, const double *jtj, ed_err *err);
+int ed_gn_precond_init(ed_gn_precond *P, int nt, ed_err *err);
 void ed_gn_precond_free(ed_gn_precond *P);
 
 /* out = M^-1 g (see above) with R's Hessian at k under reg. A CG stopped by

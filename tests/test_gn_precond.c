@@ -192,7 +192,8 @@ int main(void)
 
     /* the direction: M p = g to the CG's tolerance, and g . p > 0 */
     ed_gn_precond P;
-    CHECK(ed_gn_precond_init(&P, nt, jtj, &err) == 0, "precond init");
+    CHECK(ed_gn_precond_init(&P, nt, &err) == 0, "precond init");
+    memcpy(P.jtj, jtj, sizeof(double) * nt);
     double *g = malloc(sizeof(double) * nt), *p = malloc(sizeof(double) * nt);
     for (int t = 0; t < nt; t++)
         g[t] = cos(0.9 * t) * (jtj[t] + 1e-9);
@@ -225,7 +226,8 @@ int main(void)
         double Cg, *ge = calloc(nt, sizeof(double)), *pe = malloc(sizeof(double) * nt);
         ev.warm = 0;
         CHECK(ed_eval_exact_run(&ev, k, &Cg, ge, &err) == 0, "exact gradient: %s", err.msg);
-        CHECK(ed_gn_precond_init(&P, nt, jtj, &err) == 0, "precond init");
+        CHECK(ed_gn_precond_init(&P, nt, &err) == 0, "precond init");
+        memcpy(P.jtj, jtj, sizeof(double) * nt);
         ed_gn_precond_apply(&P, &ds.mesh, &ds.reg, kmin, kmax, k, ge, pe);
         double pm = 0, km = 0;
         for (int t = 0; t < nt; t++) {

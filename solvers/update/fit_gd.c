@@ -50,14 +50,12 @@ int ed_fit_cap_regrow(const ed_fit_opts *o)
     return o->cap_regrow && inexact_gd(o);
 }
 
-/* The descent direction at k: g, or M^-1 g under --precond. */
+/* Under --precond: dir = M^-1 g at k (without it, dir is g itself). */
 static void direction(ed_fit_run *R, ed_gn_precond *P, double *dir)
 {
     ed_fit_state *fs = &R->fs;
-    if (R->o->precond == ED_PRECOND_NONE) {
-        memcpy(dir, R->g, sizeof(double) * (size_t)fs->nt);
+    if (R->o->precond == ED_PRECOND_NONE)
         return;
-    }
     const ed_dataset *ds = fs->sys->ds;
     ed_gn_precond_apply(P, fs->sys->mesh, &fs->reg, ds->kmin, ds->kmax, R->k, R->g, dir);
     if (P->last_iters < 0)
@@ -78,28 +76,28 @@ int fit_gd(ed_fit_run *R)
     double floor_k = 0.01 * fs->sys->ds->kmin;
     ed_err *err = R->err;
 
-    double *dir = malloc(sizeof(double) * (size_t)nt);
-    double *jtj = calloc((size_t)nt, sizeof(double));
+    /* everything that `done` frees, so that every failure can go there */
+    int rc = 0;
+    double *dir = g; /* the descent direction: g, or M^-1 g under --precond */
+    double *k_ck = NULL;
     ed_gn_precond P;
     memset(&P, 0, sizeof P);
-    if (!dir || !jtj) {
-        free(dir);
-        free(jtj);
-        return ed_errf(err, "out of memory");
+    ed_fit_checkpoint ck;
+    memset(&ck, 0, sizeof ck);
+    if (fs_checkpoint_alloc(&ck, fs, err))
+        goto fail;
+    k_ck = malloc(sizeof(double) * (size_t)nt);
+    if (!k_ck) {
+        ed_errf(err, "out of memory");
+        goto fail;
     }
-    if (o->precond != ED_PRECOND_NONE &&
-        (fit_precond_jtj(R, jtj) || ed_gn_precond_init(&P, nt, jtj, err))) {
-        free(dir);
-        free(jtj);
-        ed_gn_precond_free(&P);
-        return -1;
+    if (o->precond != ED_PRECOND_NONE) {
+        if (ed_gn_precond_init(&P, nt, err) || fit_precond_jtj(R, P.jtj))
+            goto fail;
+        dir = P.dir;
     }
-    if (fs_gradient(fs, k, g, err) < 0) {
-        free(dir);
-        free(jtj);
-        ed_gn_precond_free(&P);
-        return -1;
-    }
+    if (fs_gradient(fs, k, g, err) < 0)
+        goto fail;
     direction(R, &P, dir);
     /* first step: the largest change of k is 10% of the largest k */
     double s = o->step0;
@@ -117,25 +115,10 @@ int fit_gd(ed_fit_run *R)
     double gamma = o->exact ? 0 : R->gamma;
 
     double C = fs_objective(fs, k);
-    ed_fit_checkpoint ck;
-    if (fs_checkpoint_alloc(&ck, fs, err)) {
-        free(dir);
-        free(jtj);
-        ed_gn_precond_free(&P);
-        return -1;
-    }
-    double *k_ck = malloc(sizeof(double) * (size_t)nt);
-    if (!k_ck) {
-        fs_checkpoint_free(&ck);
-        free(dir);
-        free(jtj);
-        ed_gn_precond_free(&P);
-        return ed_errf(err, "out of memory");
-    }
     memcpy(k_ck, k, sizeof(double) * (size_t)nt);
     fs_checkpoint_save(&ck, fs);
     double misfit_ck = R->misfit_exact0, s_ck = s;
-    int it_ck = 0, rc = 0;
+    int it_ck = 0;
     int refreshes = 0; /* refreshes since the last accepted step */
     int moved = 0;     /* steps accepted since the checkpoint */
 
@@ -143,7 +126,7 @@ int fit_gd(ed_fit_run *R)
         fs->fwd_s = fs->adj_s = 0;
         char event[64] = "";
         fit_tau3_update(R, it, event, sizeof event);
-        direction(R, &P, dir); /* g may have changed (a redo, a tau3 step) */
+        direction(R, &P, dir); /* g may have changed (a step, a redo, a tau3 step) */
         C = fs_objective(fs, k);
         double gn = 0;
         for (int t = 0; t < nt; t++)
@@ -354,8 +337,6 @@ fail:
 done:
     fs_checkpoint_free(&ck);
     free(k_ck);
-    free(dir);
-    free(jtj);
     ed_gn_precond_free(&P);
     return rc;
 }

@@ -107,25 +107,19 @@ static double max_abs(const double *v, int n)
 static double lbfgs_scale(const ed_fit_opts *o, const double *k, const double *g, const double *w,
                           int n, double frac)
 {
-    if (w) {
-        /* scaled variables (--precond): the first step changes k_t by
-         * scale w_t^2 g_t / |w g|, at most frac max|k|, for every method,
-         * since w's own size is arbitrary */
-        double wgm = 0, wg2 = 0;
-        for (int t = 0; t < n; t++) {
-            wgm = fmax(wgm, fabs(w[t] * w[t] * g[t]));
-            wg2 += w[t] * w[t] * g[t] * g[t];
-        }
-        double s = frac * max_abs(k, n) * sqrt(wg2) / wgm;
-        return wgm > 0 && isfinite(s) && s > 0 ? s : 1.0;
-    }
-    if (!inexact_chebyshev(o))
+    /* With scaled variables (--precond, w) the first step changes k_t by
+     * scale w_t^2 g_t / |w g|; it is capped for every method, since w's own
+     * size is arbitrary. Without, w = 1. */
+    if (!w && !inexact_chebyshev(o))
         return 1.0;
-    double gm = max_abs(g, n), g2 = 0;
-    for (int t = 0; t < n; t++)
-        g2 += g[t] * g[t];
-    double s = frac * max_abs(k, n) * sqrt(g2) / gm;
-    return gm > 0 && isfinite(s) && s > 0 ? s : 1.0;
+    double wgm = 0, wg2 = 0;
+    for (int t = 0; t < n; t++) {
+        double w2 = w ? w[t] * w[t] : 1.0;
+        wgm = fmax(wgm, fabs(w2 * g[t]));
+        wg2 += w2 * g[t] * g[t];
+    }
+    double s = frac * max_abs(k, n) * sqrt(wg2) / wgm;
+    return wgm > 0 && isfinite(s) && s > 0 ? s : 1.0;
 }
 
 /* k_t / u_t */
