@@ -21,21 +21,23 @@
 
 typedef struct {
     const char *name;
-    int order_mesh, gather, graphs, batch, fused;
+    int order_mesh, gather, graphs, batch, fused, pdl;
 } layout;
 
 /* "-fused": the per-sample decision of each inner iteration in the last
  * block of the iteration's last kernel instead of a kernel of its own */
 static const layout layouts[] = {
-    {"morton-atomic", 0, 0, 1, 0, 0},
-    {"morton-gather", 0, 1, 1, 0, 0},
-    {"mesh-atomic", 1, 0, 1, 0, 0},
-    {"mesh-gather", 1, 1, 1, 0, 0},
-    {"morton-atomic-plain", 0, 0, 0, 0, 0},
-    {"morton-atomic-batch", 0, 0, 1, 1, 0},
-    {"morton-gather-batch", 0, 1, 1, 1, 0},
-    {"morton-atomic-fused", 0, 0, 1, 0, 1},
-    {"morton-atomic-batch-fused", 0, 0, 1, 1, 1},
+    {"morton-atomic", 0, 0, 1, 0, 0, 0},
+    {"morton-gather", 0, 1, 1, 0, 0, 0},
+    {"mesh-atomic", 1, 0, 1, 0, 0, 0},
+    {"mesh-gather", 1, 1, 1, 0, 0, 0},
+    {"morton-atomic-plain", 0, 0, 0, 0, 0, 0},
+    {"morton-atomic-batch", 0, 0, 1, 1, 0, 0},
+    {"morton-gather-batch", 0, 1, 1, 1, 0, 0},
+    {"morton-atomic-fused", 0, 0, 1, 0, 1, 0},
+    {"morton-atomic-batch-fused", 0, 0, 1, 1, 1, 0},
+    {"morton-atomic-pdl", 0, 0, 1, 0, 0, 1},
+    {"mesh-atomic-pdl", 1, 0, 1, 0, 0, 1},
 };
 #define NLAYOUT (int)(sizeof layouts / sizeof layouts[0])
 
@@ -67,7 +69,7 @@ static int run_variant(const ed_system *sys, const layout *L, int use_float,
         goto out;
     }
     if (ed_gpu_create_ordered(&g, sys, use_float, L->order_mesh, err) ||
-        ed_gpu_configure(g, L->gather, L->graphs, L->batch, L->fused, err))
+        ed_gpu_configure(g, L->gather, L->graphs, L->batch, L->fused, L->pdl, err))
         goto out;
     for (int it = 0; it <= outer; it++) {
         if (it == 1)
@@ -126,6 +128,9 @@ int cmd_bench_gpu(int argc, char **argv)
                 "                         as morton-atomic(-batch), with each inner iteration's\n"
                 "                         per-sample decision in the last block of the\n"
                 "                         iteration's last kernel instead of a kernel of its own\n"
+                "    morton-atomic-pdl, mesh-atomic-pdl\n"
+                "                         as morton-atomic (mesh-atomic), each kernel launched as\n"
+                "                         a programmatic dependent of the one before it\n"
                 "  Appends nothing: FILE.csv is written anew, one row per variant as it is\n"
                 "  measured (bandwidth from the kernels' traffic model, mesh data counted\n"
                 "  per sample). Each row also gives its results' relative difference from\n"
@@ -227,12 +232,12 @@ int cmd_bench_gpu(int argc, char **argv)
             double fgb = st.bytes_forward / st.forward_s / 1e9;
             double agb = st.bytes_adjoint / st.adjoint_s / 1e9;
             /* the environment that gives fit --device gpu this layout */
-            char env[160];
+            char env[192];
             snprintf(env, sizeof env,
                      "EDBENCH_GPU_ORDER=%s EDBENCH_GPU_SCATTER=%s EDBENCH_GPU_GRAPHS=%d "
-                     "EDBENCH_GPU_BATCH=%d EDBENCH_GPU_FUSED=%d",
+                     "EDBENCH_GPU_BATCH=%d EDBENCH_GPU_FUSED=%d EDBENCH_GPU_PDL=%d",
                      L->order_mesh ? "mesh" : "morton", L->gather ? "gather" : "atomic", L->graphs,
-                     L->batch, L->fused);
+                     L->batch, L->fused, L->pdl);
             fprintf(f,
                     "%s,%d,%d,%d,%s,%s,%s,%d,%d,%d,%.6f,%.6f,%.6f,%.1f,%.1f,%.0f,%.0f,%.12e,%.3e,"
                     "%.3e\n",

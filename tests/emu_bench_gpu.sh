@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # edbench bench-gpu on the host emulation of the CUDA kernels: every memory
 # layout (Morton or mesh numbering, atomic or gather scatter, graphs or
-# plain launches, samples batched, the decision fused or not) gives the first layout's misfit and gradient up to the
+# plain launches, samples batched, the decision fused or not, programmatic
+# dependent launches or not) gives the first layout's misfit and gradient up to the
 # order of floating-point sums (double 1e-10, float 1e-3 relative), one
 # whole CSV row per variant; bad options fail with exit 2, a bad
 # EDBENCH_GPU_ORDER makes fit --device gpu fail with a message naming it.
@@ -21,7 +22,7 @@ python3 - "$T/b.csv" <<'PY'
 import csv, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
 layouts = {"morton-atomic", "morton-gather", "mesh-atomic", "mesh-gather", "morton-atomic-plain", "morton-atomic-batch", "morton-gather-batch",
-           "morton-atomic-fused", "morton-atomic-batch-fused"}
+           "morton-atomic-fused", "morton-atomic-batch-fused", "morton-atomic-pdl", "mesh-atomic-pdl"}
 assert len(rows) == 2 * len(layouts), "%d rows" % len(rows)
 for r in rows:
     tol = 1e-10 if r["precision"] == "double" else 1e-3
@@ -45,5 +46,16 @@ EDBENCH_GPU_FUSED=2 "$ED" fit "$T/c" --method type2-inexact --device gpu --iters
     -o "$T/f" -q >"$T/err" 2>&1
 ok test $? -ne 0
 ok grep -q "EDBENCH_GPU_FUSED: unknown value '2'" "$T/err"
+EDBENCH_GPU_PDL=yes "$ED" fit "$T/c" --method type2-inexact --device gpu --iters 1 \
+    -o "$T/f" -q >"$T/err" 2>&1
+ok test $? -ne 0
+ok grep -q "EDBENCH_GPU_PDL: unknown value 'yes'" "$T/err"
+for gb in 0 x12 2000; do
+    EDBENCH_GPU_GRAPH_BLOCK=$gb "$ED" fit "$T/c" --method type2-inexact --device gpu --iters 1 \
+        -o "$T/f" -q >"$T/err" 2>&1
+    ok test $? -ne 0
+    ok grep -q "EDBENCH_GPU_GRAPH_BLOCK: '$gb' is not a count of 1 to 1024" "$T/err"
+    ok test ! -e "$T/f"
+done
 echo "$pass passed, $fail failed"
 test $fail -eq 0

@@ -539,7 +539,7 @@ static void bench(int res, const char *peak_name, double peak)
             int gather = variant == 1, graphs = variant != 2;
             ed_gpu *g = NULL;
             if (ed_gpu_create(&g, &sys, prec, &err) ||
-                ed_gpu_configure(g, gather, graphs, 0, 0, &err)) {
+                ed_gpu_configure(g, gather, graphs, 0, 0, 0, &err)) {
                 printf("bench: %s\n", err.msg);
                 ed_gpu_destroy(g);
                 continue;
@@ -620,27 +620,31 @@ int main(void)
     const tolerances td = {1e-10, 1e-10, 1e-10, 1e-9, 1e-9, "double"};
     const tolerances tf = {1e-3, 1e-4, 5e-3,
                            1e-3, 1e-3, "float"}; /* eta: ratio of noisy float dots */
-    for (int variant = 0; variant < 7; variant++) {
+    for (int variant = 0; variant < 9; variant++) {
         /* 0: atomics + graphs, 1: gather + graphs, 2: atomics, plain launches,
          * 3: atomics + graphs with samples batched per tet block, 4: the same
          * with gather; 5, 6: 0 and 4 with the per-sample decision fused into
-         * the iteration's last kernel instead of a kernel of its own */
+         * the iteration's last kernel instead of a kernel of its own; 7, 8: 0
+         * and 2 with programmatic dependent launches */
         const int gather = variant == 1 || variant == 4 || variant == 6,
-                  batch = variant == 3 || variant == 4 || variant == 6, fused = variant >= 5;
+                  batch = variant == 3 || variant == 4 || variant == 6,
+                  fused = variant == 5 || variant == 6, pdl = variant >= 7,
+                  plain = variant == 2 || variant == 8;
         for (int prec = 0; prec < 2; prec++) {
-            if ((variant == 1 || variant == 2) && prec == 1)
+            if ((variant == 1 || variant == 2 || variant == 8) && prec == 1)
                 continue;
             ed_gpu *g = NULL;
             int rc = ed_gpu_create(&g, &sys, prec, &err);
             CHECK(rc == 0, "create: %s", err.msg);
             if (rc)
                 continue;
-            CHECK(ed_gpu_configure(g, gather, variant != 2, batch, fused, &err) == 0,
+            CHECK(ed_gpu_configure(g, gather, !plain, batch, fused, pdl, &err) == 0,
                   "configure: %s", err.msg);
-            printf("-- %s, %s, %s%s%s\n", prec ? "float" : "double", gather ? "gather" : "atomics",
-                   variant == 2 ? "plain launches" : "graphs",
+            printf("-- %s, %s, %s%s%s%s\n", prec ? "float" : "double",
+                   gather ? "gather" : "atomics", plain ? "plain launches" : "graphs",
                    batch ? ", samples batched per tet block" : "",
-                   fused ? ", decision fused into the last kernel" : "");
+                   fused ? ", decision fused into the last kernel" : "",
+                   pdl ? ", programmatic dependent launches" : "");
             compare(&sys, g, prec ? &tf : &td, k1, k2, k3, &cp, A, B);
             if (prec == 0)
                 compare_tol(&sys, g, k1, k2, &cp, "double");

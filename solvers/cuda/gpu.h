@@ -40,12 +40,15 @@ typedef struct ed_gpu ed_gpu;
  * inputs and outputs stay in the mesh's numbering.
  * The environment variables EDBENCH_GPU_ORDER (morton|mesh: keep the
  * mesh's numbering), EDBENCH_GPU_SCATTER (atomic|gather) and
- * EDBENCH_GPU_GRAPHS (0|1), EDBENCH_GPU_BATCH (0|1), EDBENCH_GPU_FUSED (0|1)
- * preset the layout and ed_gpu_configure; another
- * value is an error. */
+ * EDBENCH_GPU_GRAPHS (0|1), EDBENCH_GPU_BATCH (0|1), EDBENCH_GPU_FUSED (0|1),
+ * EDBENCH_GPU_PDL (0|1) preset the layout and ed_gpu_configure (default:
+ * morton, atomic, graphs, no batch, not fused, PDL on); another value is an
+ * error. */
 int ed_gpu_create(ed_gpu **g, const ed_system *sys, int use_float, ed_err *err);
-/* The same without the environment: order_mesh = 1 keeps the mesh's
- * numbering on the device; atomics and graphs (configure to change). */
+/* The same without the layout's environment: order_mesh = 1 keeps the
+ * mesh's numbering on the device; atomics and graphs (configure to change).
+ * Both read EDBENCH_GPU_GRAPH_BLOCK (1 to 1024, default 16): the inner
+ * iterations per CUDA graph. */
 int ed_gpu_create_ordered(ed_gpu **g, const ed_system *sys, int use_float, int order_mesh,
                           ed_err *err);
 void ed_gpu_destroy(ed_gpu *g);
@@ -133,7 +136,10 @@ void ed_gpu_get_resets(const ed_gpu *g, int *forward_resets, int *adjoint_resets
  *               double), loading its mesh data once for them; 0: one;
  *   fused = 1:  each sample's accept/undo decision of an inner iteration
  *               runs in the last block of the iteration's last kernel;
- *               0: in a kernel of its own (one launch more per iteration). */
-int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, int fused, ed_err *err);
+ *               0: in a kernel of its own (one launch more per iteration);
+ *   pdl = 1:    kernels are launched as programmatic dependents of the one
+ *               before them (Hopper and later), so that a kernel's blocks
+ *               start while the last blocks of the one before it finish. */
+int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, int fused, int pdl, ed_err *err);
 
 #endif

@@ -71,6 +71,18 @@ __device__ __forceinline__ void block_sync()
     __syncthreads();
 #endif
 }
+// Programmatic dependent launch (EDBENCH_GPU_PDL=1, Hopper): a kernel may
+// then be launched before the one ahead of it in the stream has finished,
+// so every kernel first waits here for that one's results (a no-op when it
+// was launched plainly), then lets the next one launch, whose blocks fill
+// the SMs that this one's last blocks leave idle.
+__device__ __forceinline__ void grid_dep_entry()
+{
+#if defined(__CUDA_ARCH__) && __CUDA_ARCH__ >= 900
+    cudaGridDependencySynchronize();
+    cudaTriggerProgrammaticLaunchCompletion();
+#endif
+}
 enum { A_DD = 0, A_NUM, A_DEN, A_RES2, A_MIS, A_RN2 };
 
 // Per-sample scalars of the inner iteration, in device memory. 16-byte
@@ -367,6 +379,7 @@ __device__ __forceinline__ void decide_sample(SampleCtl *cg, const Params *pg, d
 // The decision as its own launch, after the iteration's last kernel.
 __global__ void k_decide(SampleCtl *ctl, const Params *p, double *acc, int J)
 {
+    grid_dep_entry();
     int j = blockIdx.x * blockDim.x + threadIdx.x;
     if (j < J)
         decide_sample(ctl + j, p, acc, j);
@@ -424,6 +437,7 @@ __global__ void __launch_bounds__(TPB)
     k_vec(SampleCtl *ctl, VRef<T> xc, VRef<T> xp, VRef<T> gc, const T *__restrict__ Dinv,
           VRef<T> xo, VRef<T> go, const T *__restrict__ b, int nv)
 {
+    grid_dep_entry();
     int j = blockIdx.y;
     SampleCtl *c = ctl + j;
     if (c->done)
@@ -477,6 +491,7 @@ __global__ void __launch_bounds__(TPB)
     k_gather(SampleCtl *ctl, const int *__restrict__ vptr, const T *__restrict__ contrib,
              VRef<T> gr, int nv, int nrun, Decide dec)
 {
+    grid_dep_entry();
     int j = blockIdx.y;
     SampleCtl *c = ctl + j;
     if (c->done)
@@ -617,6 +632,7 @@ __global__ void __launch_bounds__(TPB_T, tet_min_blocks<T, false>())
     k_tet_grad(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xr, VRef<T> gr, T *contrib,
                int nbt, int J, Decide dec)
 {
+    grid_dep_entry();
     const size_t n = 3 * (size_t)m.nv;
     const int j0 = blockIdx.y * SJ;
     if ((int)blockIdx.x < nbt) {
@@ -703,6 +719,7 @@ __global__ void __launch_bounds__(TPB_T, tet_min_blocks<T, true>())
     k_tet_hvp(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xf, VRef<T> vr, VRef<T> gr,
               T *contrib, int nbt, int J, Decide dec)
 {
+    grid_dep_entry();
     const size_t n = 3 * (size_t)m.nv;
     const int j0 = blockIdx.y * SJ;
     if ((int)blockIdx.x < nbt) {
@@ -771,6 +788,7 @@ template <class T>
 __global__ void __launch_bounds__(TPB_T)
     k_diag(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xr, T *D, int nbt)
 {
+    grid_dep_entry();
     int j = blockIdx.y;
     SampleCtl *c = ctl + j;
     if (c->done)
@@ -830,6 +848,7 @@ __device__ __forceinline__ int invert_spd3(double *A)
 template <class T>
 __global__ void __launch_bounds__(TPB) k_invert(SampleCtl *ctl, T *D, int nv, int *nfallback)
 {
+    grid_dep_entry();
     int j = blockIdx.y;
     if (ctl[j].done)
         return;
@@ -860,6 +879,7 @@ template <class T>
 __global__ void __launch_bounds__(TPB)
     k_dot(SampleCtl *ctl, VRef<T> ar, VRef<T> br, double *acc, int idx, int nv)
 {
+    grid_dep_entry();
     int j = blockIdx.y;
     const SampleCtl *c = ctl + j;
     size_t n = 3 * (size_t)nv;
@@ -879,6 +899,7 @@ template <class T>
 __global__ void __launch_bounds__(TPB)
     k_res2(SampleCtl *ctl, VRef<T> gr, double *acc, int nv, Decide dec)
 {
+    grid_dep_entry();
     int j = blockIdx.y;
     const SampleCtl *c = ctl + j;
     if (c->done)
@@ -902,6 +923,7 @@ template <class T>
 __global__ void __launch_bounds__(TPB)
     k_diff(SampleCtl *ctl, VRef<T> ar, VRef<T> br, VRef<T> outr, double *acc, int idx, int nv)
 {
+    grid_dep_entry();
     int j = blockIdx.y;
     const SampleCtl *c = ctl + j;
     size_t n = 3 * (size_t)nv;
@@ -927,6 +949,7 @@ template <class T>
 __global__ void __launch_bounds__(TPB)
     k_warm(SampleCtl *ctl, VRef<T> xr, VRef<T> xpr, VRef<T> outr, int nv, int mode)
 {
+    grid_dep_entry();
     int j = blockIdx.y;
     const SampleCtl *c = ctl + j;
     if (mode == 1 && !c->retry)
@@ -957,6 +980,7 @@ template <class T>
 __global__ void __launch_bounds__(TPB)
     k_copy(SampleCtl *ctl, VRef<T> src, VRef<T> dst, int nv, int zero_flag)
 {
+    grid_dep_entry();
     int j = blockIdx.y;
     const SampleCtl *c = ctl + j;
     int v = blockIdx.x * blockDim.x + threadIdx.x;
@@ -977,6 +1001,7 @@ __global__ void __launch_bounds__(TPB)
     k_misfit(SampleCtl *ctl, const int *__restrict__ off, const int *__restrict__ mv,
              const double *__restrict__ y, VRef<T> xr, T *r, double *acc, int idx, int nv)
 {
+    grid_dep_entry();
     int j = blockIdx.y;
     const SampleCtl *c = ctl + j;
     size_t n = 3 * (size_t)nv;
@@ -1004,6 +1029,7 @@ __global__ void __launch_bounds__(TPB_S)
     k_dgrad(const SampleCtl *ctl, DMesh<T> m, const T *__restrict__ x, const T *__restrict__ lam,
             double *grad, int J)
 {
+    grid_dep_entry();
     int t = blockIdx.x * blockDim.x + threadIdx.x;
     if (t >= m.nt)
         return;
@@ -1032,6 +1058,7 @@ __global__ void __launch_bounds__(TPB_S)
 // Start of a call: every sample active and ok, accumulators cleared.
 __global__ void k_reset(SampleCtl *ctl, int J)
 {
+    grid_dep_entry();
     int j = blockIdx.x * blockDim.x + threadIdx.x;
     if (j >= J)
         return;
@@ -1049,6 +1076,7 @@ __global__ void k_reset(SampleCtl *ctl, int J)
 // finite exactly when x is not inverted).
 __global__ void k_eta(SampleCtl *ctl, const Params *p, const double *acc, int J)
 {
+    grid_dep_entry();
     int j = blockIdx.x * blockDim.x + threadIdx.x;
     if (j >= J)
         return;
@@ -1084,6 +1112,7 @@ __global__ void k_eta(SampleCtl *ctl, const Params *p, const double *acc, int J)
 __global__ void k_start(SampleCtl *ctl, const Params *p, double *acc, const double *fnorm, int J,
                         int phase)
 {
+    grid_dep_entry();
     int j = blockIdx.x * blockDim.x + threadIdx.x;
     if (j >= J)
         return;
@@ -1140,6 +1169,7 @@ __global__ void k_start(SampleCtl *ctl, const Params *p, double *acc, const doub
 // Adjoint start: r = 0 samples get lam = 0 and no iterations; eta from the host.
 __global__ void k_adj_begin(SampleCtl *ctl, const double *acc, const double *eta, int J)
 {
+    grid_dep_entry();
     int j = blockIdx.x * blockDim.x + threadIdx.x;
     if (j >= J)
         return;
@@ -1157,6 +1187,7 @@ __global__ void k_adj_begin(SampleCtl *ctl, const double *acc, const double *eta
 // evaluation's energy sums for the warm start's own.
 __global__ void k_adj_eta(SampleCtl *ctl, const double *acc, double eta_max, int J)
 {
+    grid_dep_entry();
     int j = blockIdx.x * blockDim.x + threadIdx.x;
     if (j >= J)
         return;
@@ -1178,6 +1209,7 @@ __global__ void k_adj_eta(SampleCtl *ctl, const double *acc, double eta_max, int
 // mode 1 (adjoint): ok = r = 0 || |H lam - r|^2 finite.
 __global__ void k_finish(SampleCtl *ctl, const double *acc, SampleOut *out, int J, int mode)
 {
+    grid_dep_entry();
     int j = blockIdx.x * blockDim.x + threadIdx.x;
     if (j >= J)
         return;
@@ -1203,6 +1235,7 @@ __global__ void k_finish(SampleCtl *ctl, const double *acc, SampleOut *out, int 
 // host stops launching blocks of iterations at 0).
 __global__ void k_active(const SampleCtl *ctl, int J, int *n)
 {
+    grid_dep_entry();
     if (blockIdx.x != 0 || threadIdx.x != 0)
         return;
     int a = 0;

@@ -54,7 +54,7 @@ using namespace edg;
 namespace
 {
 
-constexpr int GRAPH_BLOCK = 16; // iterations per CUDA graph
+constexpr int GRAPH_BLOCK = 16; // iterations per CUDA graph (EDBENCH_GPU_GRAPH_BLOCK)
 constexpr int MAX_ALLOCS = 64;
 
 #define CK(call)                                                                                   \
@@ -77,6 +77,8 @@ struct Base {
     size_t n = 0; // 3 nv
     int nspr = 0, max_spr = 0, nmk = 0, max_mk = 0;
     int gather = 0, graphs = 1, batch = 0;
+    int pdl = 0;                   // programmatic dependent launches (grid_dep_entry)
+    int graph_block = GRAPH_BLOCK; // iterations per CUDA graph
     double tol = 0; // > 0: inner solves stop at this relative residual (ed_gpu_set_tolerance)
     cudaStream_t st = nullptr;
     cudaEvent_t e0 = nullptr, e1 = nullptr;
@@ -252,7 +254,20 @@ static int launch_n(Base &c, int nph, void (*kern)(P...), dim3 grid, int tpb, do
     ed_emu_launch(kern, grid, tpb, nph, args...);
 #else
     (void)nph;
-    kern<<<grid, tpb, 0, c.st>>>(args...);
+    if (c.pdl) {
+        cudaLaunchAttribute at;
+        at.id = cudaLaunchAttributeProgrammaticStreamSerialization;
+        at.val.programmaticStreamSerializationAllowed = 1;
+        cudaLaunchConfig_t cfg = {};
+        cfg.gridDim = grid;
+        cfg.blockDim = dim3((unsigned)tpb);
+        cfg.stream = c.st;
+        cfg.attrs = &at;
+        cfg.numAttrs = 1;
+        CK(cudaLaunchKernelEx(&cfg, kern, args...));
+    } else {
+        kern<<<grid, tpb, 0, c.st>>>(args...);
+    }
 #endif
     c.launches++;
     c.cur_bytes += bytes;
@@ -370,7 +385,7 @@ template <class T> static int iteration(Ctx<T> &c, int mode, ed_err *err)
                   c.ctl, (const Params *)c.prm, c.acc, J);
 }
 
-// Captures GRAPH_BLOCK iterations into c.gexec[mode], once: every kernel
+// Captures c.graph_block iterations into c.gexec[mode], once: every kernel
 // argument is fixed for the context's lifetime (per-call values live in
 // device memory). If the capture itself fails, graphs are switched off
 // and the loop runs from plain launches (nothing was executed meanwhile).
@@ -382,7 +397,7 @@ template <class T> static int capture(Ctx<T> &c, int mode, ed_err *err)
     cudaError_t ce = cudaStreamBeginCapture(c.st, cudaStreamCaptureModeThreadLocal);
     int rc = 0;
     if (ce == cudaSuccess) {
-        for (int i = 0; i < GRAPH_BLOCK && !rc; i++)
+        for (int i = 0; i < c.graph_block && !rc; i++)
             rc = iteration(c, mode, err);
         ce = cudaStreamEndCapture(c.st, &graph);
     }
@@ -416,7 +431,7 @@ template <class T> static int any_active(Ctx<T> &c, int *active, ed_err *err)
 }
 
 // Runs `iters` iterations of the inner loop (mode 0 forward, 1 adjoint).
-// With a tolerance, `iters` is the cap: after every block of GRAPH_BLOCK
+// With a tolerance, `iters` is the cap: after every block of c.graph_block
 // iterations the host asks whether a sample still iterates (samples that
 // are done skip the kernels, so a block past a sample's stop leaves it as
 // it is).
@@ -425,10 +440,10 @@ template <class T> static int run_iterations(Ctx<T> &c, int mode, int iters, ed_
     int done = 0, active = 1;
     if (c.tol > 0 && any_active(c, &active, err))
         return -1;
-    if (c.graphs && iters >= GRAPH_BLOCK) {
+    if (c.graphs && iters >= c.graph_block) {
         if (!c.gexec[mode] && capture(c, mode, err))
             return -1;
-        for (; active && c.gexec[mode] && done + GRAPH_BLOCK <= iters; done += GRAPH_BLOCK) {
+        for (; active && c.gexec[mode] && done + c.graph_block <= iters; done += c.graph_block) {
             CK(cudaGraphLaunch(c.gexec[mode], c.st));
             c.launches += c.g_launches[mode];
             c.cur_bytes += c.g_bytes[mode];
@@ -439,7 +454,7 @@ template <class T> static int run_iterations(Ctx<T> &c, int mode, int iters, ed_
     for (; active && done < iters; done++) {
         if (iteration(c, mode, err))
             return -1;
-        if (c.tol > 0 && (done + 1) % GRAPH_BLOCK == 0 && any_active(c, &active, err))
+        if (c.tol > 0 && (done + 1) % c.graph_block == 0 && any_active(c, &active, err))
             return -1;
     }
     return 0;
@@ -765,16 +780,19 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
 }
 
 template <class T>
-static int set_variant(Ctx<T> &c, int gather, int graphs, int batch, int fused, ed_err *err)
+static int set_variant(Ctx<T> &c, int gather, int graphs, int batch, int fused, int pdl,
+                       ed_err *err)
 {
     if (gather && !c.contrib && dalloc(c, &c.contrib, 3 * (size_t)c.nrun * c.J, err))
         return -1;
-    if ((gather != 0) != c.gather || (batch != 0) != c.batch || (fused != 0) != c.fused_decide)
+    if ((gather != 0) != c.gather || (batch != 0) != c.batch || (fused != 0) != c.fused_decide ||
+        (pdl != 0) != c.pdl)
         drop_graphs(c); // the captured kernels differ
     c.gather = gather != 0;
     c.graphs = graphs != 0;
     c.batch = batch != 0;
     c.fused_decide = fused != 0;
+    c.pdl = pdl != 0;
     return 0;
 }
 
@@ -1049,6 +1067,13 @@ extern "C" int ed_gpu_create_ordered(ed_gpu **gp, const ed_system *sys, int use_
         cudaSetDevice(atoi(lr) % ndev) != cudaSuccess)
         return ed_errf(err, "GPU solver: cannot select device %d of %d", atoi(lr) % ndev, ndev);
 #endif
+    /* a tuning knob for benchmarks, so read here (bench-gpu creates through
+     * this function too); the solves do not depend on it */
+    const char *gb = getenv("EDBENCH_GPU_GRAPH_BLOCK");
+    char *end = NULL;
+    long graph_block = gb ? strtol(gb, &end, 10) : GRAPH_BLOCK;
+    if (gb && (end == gb || *end || graph_block < 1 || graph_block > 1024))
+        return ed_errf(err, "EDBENCH_GPU_GRAPH_BLOCK: '%s' is not a count of 1 to 1024", gb);
     ed_gpu *g = (ed_gpu *)calloc(1, sizeof *g);
     if (!g)
         return ed_errf(err, "out of memory");
@@ -1067,6 +1092,7 @@ extern "C" int ed_gpu_create_ordered(ed_gpu **gp, const ed_system *sys, int use_
         ed_gpu_destroy(g);
         return -1;
     }
+    g->b->graph_block = (int)graph_block;
     *gp = g;
     return 0;
 }
@@ -1076,7 +1102,7 @@ extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, e
     *gp = nullptr;
     const char *ord = getenv("EDBENCH_GPU_ORDER"), *sc = getenv("EDBENCH_GPU_SCATTER"),
                *gr = getenv("EDBENCH_GPU_GRAPHS"), *ba = getenv("EDBENCH_GPU_BATCH"),
-               *fu = getenv("EDBENCH_GPU_FUSED");
+               *fu = getenv("EDBENCH_GPU_FUSED"), *pd = getenv("EDBENCH_GPU_PDL");
     if (ord && strcmp(ord, "mesh") && strcmp(ord, "morton"))
         return ed_errf(err, "EDBENCH_GPU_ORDER: unknown value '%s' (mesh or morton)", ord);
     if (sc && strcmp(sc, "atomic") && strcmp(sc, "gather"))
@@ -1087,11 +1113,13 @@ extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, e
         return ed_errf(err, "EDBENCH_GPU_BATCH: unknown value '%s' (0 or 1)", ba);
     if (fu && strcmp(fu, "0") && strcmp(fu, "1"))
         return ed_errf(err, "EDBENCH_GPU_FUSED: unknown value '%s' (0 or 1)", fu);
+    if (pd && strcmp(pd, "0") && strcmp(pd, "1"))
+        return ed_errf(err, "EDBENCH_GPU_PDL: unknown value '%s' (0 or 1)", pd);
     ed_gpu *g = nullptr;
     if (ed_gpu_create_ordered(&g, sys, use_float, ord && !strcmp(ord, "mesh"), err))
         return -1;
     if (ed_gpu_configure(g, sc && !strcmp(sc, "gather"), gr ? atoi(gr) : 1, ba ? atoi(ba) : 0,
-                         fu ? atoi(fu) : 0, err)) {
+                         fu ? atoi(fu) : 0, pd ? atoi(pd) : 1, err)) {
         ed_gpu_destroy(g);
         return -1;
     }
@@ -1109,12 +1137,13 @@ extern "C" void ed_gpu_destroy(ed_gpu *g)
     free(g);
 }
 
-extern "C" int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, int fused,
+extern "C" int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, int fused, int pdl,
                                 ed_err *err)
 {
     if (g->b->use_float)
-        return set_variant(*static_cast<Ctx<float> *>(g->b), gather, graphs, batch, fused, err);
-    return set_variant(*static_cast<Ctx<double> *>(g->b), gather, graphs, batch, fused, err);
+        return set_variant(*static_cast<Ctx<float> *>(g->b), gather, graphs, batch, fused, pdl,
+                           err);
+    return set_variant(*static_cast<Ctx<double> *>(g->b), gather, graphs, batch, fused, pdl, err);
 }
 
 extern "C" int ed_gpu_upload_states(ed_gpu *g, double *const *x, double *const *xprev,

@@ -128,13 +128,14 @@ void ed_gpu_get_resets(const ed_gpu *g, int *forward_resets, int *adjoint_resets
     (void)adjoint_resets;
 }
 
-int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, int fused, ed_err *err)
+int ed_gpu_configure(ed_gpu *g, int gather, int graphs, int batch, int fused, int pdl, ed_err *err)
 {
     (void)g;
     (void)gather;
     (void)graphs;
     (void)batch;
     (void)fused;
+    (void)pdl;
     return ed_errf(err, "GPU solver unavailable: %s", ED_NO_CUDA);
 }
 
