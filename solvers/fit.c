@@ -315,6 +315,7 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     int rc = -1;
     if (fs_init(&R.fs, sys, o, k, k_true, err))
         goto out;
+    double t_init = ed_now() - R.t_start;
     res->rho = R.fs.cp.rho;
     res->alpha_jacobi = R.fs.cp.alpha;
     R.tau3_final = R.fs.reg.tau3;
@@ -323,6 +324,8 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     /* x(0) = X(k(0)) (Algorithm 1, line 1) */
     if (fs_initial_state(&R.fs, k, err))
         goto out;
+    /* both count in the run's time (row 0's time_s) */
+    ed_log(2, "fit: set-up in %.2f s, x(0) in %.2f s", t_init, ed_now() - R.t_start - t_init);
     double m0 = fs_misfit_total(&R.fs);
     R.misfit_exact0 = m0;
     fit_mark_verified(&R, k, m0);

@@ -76,7 +76,9 @@ int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const 
             if (ed_cheb_work_init(&fs->cw[j], sys->mesh->nv, err))
                 goto fail;
         /* Chebyshev parameters from sample 0 at rest and k0 */
+        double t0 = ed_now();
         int est = J > 0 ? ed_cheb_estimate(sys, 0, k0, sys->mesh->X, 200, &fs->cp, err) : 0;
+        ed_log(2, "chebyshev: parameters estimated in %.2f s", ed_now() - t0);
         if (sys->distributed)
             est = ed_comm_agree(est, err);
         if (est)
@@ -111,9 +113,11 @@ int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const 
                     o->cheb_tol);
             goto fail;
         }
+        double t0 = ed_now();
         if (ed_gpu_create(&fs->gpu, sys, o->gpu_float, err) ||
             (o->exact && ed_gpu_set_tolerance(fs->gpu, o->cheb_tol, err)))
             goto fail;
+        ed_log(2, "GPU: solver set up in %.2f s", ed_now() - t0);
     }
     if (o->exact_chebyshev) {
         if (o->forward != ED_FWD_CHEBYSHEV) {
@@ -121,9 +125,12 @@ int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const 
             goto fail;
         }
         /* in double whatever the fit's precision: float cannot reach cheb_tol */
+        double t0 = ed_now();
         if (o->device_gpu && (ed_gpu_create(&fs->gpu_ex, sys, 0, err) ||
                               ed_gpu_set_tolerance(fs->gpu_ex, o->cheb_tol, err)))
             goto fail;
+        if (o->device_gpu)
+            ed_log(2, "GPU: exact solver (double) set up in %.2f s", ed_now() - t0);
     }
     return 0;
 fail:
