@@ -11,7 +11,9 @@
 # exact evaluations on the host's cores. $E2E_BATCH (default 0, the
 # morton-atomic layout: faster than the batched one in the float and double
 # teddy tables of bench-gpu on an H100) sets EDBENCH_GPU_BATCH. $E2E_AB
-# (default 256) is the starting A = B.
+# (default 256) is the starting A = B. $E2E_ARGS adds fit options to every
+# run (e.g. "--precond gn-diag --precond-probes 32"); $E2E_TAG names them.
+# $E2E_LOG (default -q) is the fit's verbosity (-v, -vv: into NAME.log).
 #   bash scripts/device_e2e.sh OUTDIR
 set -u
 cd "$(dirname "$0")/.."
@@ -36,10 +38,10 @@ for run in ${E2E_RUNS:-float:gd float:lbfgs}; do
     extra=()
     [ -n "$tol" ] && extra=(--cheb-tol "$tol")
     ab=${E2E_AB:-256}
-    name=e2e-$method-$prec-$upd_name-ab$ab${tol:+-tol$tol}${E2E_EXACT:+-$E2E_EXACT}
+    name=e2e-$method-$prec-$upd_name-ab$ab${tol:+-tol$tol}${E2E_EXACT:+-$E2E_EXACT}${E2E_TAG:+-$E2E_TAG}
     EDBENCH_GPU_BATCH=${E2E_BATCH:-0} $E fit $W/teddy-data --method "$method" "${upd[@]}" \
         --device gpu --precision "$prec" --A $ab --B $ab --exact-solver "${E2E_EXACT:-chebyshev}" "${extra[@]}" \
-        --iters 100000 --time-limit "${E2E_TIME:-20}" -o "$OUT/$name" --force -q >"$OUT/$name.log" 2>&1
+        ${E2E_ARGS:-} --iters 100000 --time-limit "${E2E_TIME:-20}" -o "$OUT/$name" --force "${E2E_LOG:--q}" >"$OUT/$name.log" 2>&1
     echo "$name: exit $?, at $((SECONDS - T0)) s"
     cut -d, -f1-4,8,9,12-15 "$OUT/$name/iterations.csv" | sed -n '1,3p;$p'
     grep -c watchdog "$OUT/$name/iterations.csv"
