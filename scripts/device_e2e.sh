@@ -9,8 +9,8 @@
 # default type2-inexact, CHEB_TOL the --cheb-tol of the exact solves).
 # $E2E_EXACT (default chebyshev) is the --exact-solver: newton does the
 # exact evaluations on the host's cores. $E2E_BATCH (default 0, the
-# morton-atomic layout: faster than the batched one in the float and double
-# teddy tables of bench-gpu on an H100) sets EDBENCH_GPU_BATCH. $E2E_AB
+# fit's default layout, not batched: faster than the batched one in the float
+# and double teddy tables of bench-gpu on an H100) sets EDBENCH_GPU_BATCH. $E2E_AB
 # (default 256) is the starting A = B. $E2E_ARGS adds fit options to every
 # run (e.g. "--precond gn-diag --precond-probes 32"); $E2E_TAG names them.
 # $E2E_LOG (default -q) is the fit's verbosity (-v, -vv: into NAME.log).

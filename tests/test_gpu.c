@@ -615,7 +615,8 @@ int main(void)
     CHECK(ed_cheb_estimate(&sys, 0, k1, ds.mesh.X, 200, &cp, &err) == 0, "estimate: %s", err.msg);
     printf("cube res 4: %d tets, %d samples; alpha %.6g, rho %.6f, delay %d\n", nt, ds.nsamples,
            cp.alpha, cp.rho, cp.delay);
-    /* 50 = 3 graph blocks of 16 + 2 plain iterations */
+    /* 50 = 3 graph blocks of 16 + 2 plain iterations (at the default
+     * EDBENCH_GPU_GRAPH_BLOCK) */
     const int A = 50, B = 50;
     const tolerances td = {1e-10, 1e-10, 1e-10, 1e-9, 1e-9, "double"};
     const tolerances tf = {1e-3, 1e-4, 5e-3,

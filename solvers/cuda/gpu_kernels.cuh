@@ -71,11 +71,11 @@ __device__ __forceinline__ void block_sync()
     __syncthreads();
 #endif
 }
-// Programmatic dependent launch (EDBENCH_GPU_PDL=1, Hopper): a kernel may
+// Programmatic dependent launch (EDBENCH_GPU_PDL, Hopper): a kernel may
 // then be launched before the one ahead of it in the stream has finished,
 // so every kernel first waits here for that one's results (a no-op when it
-// was launched plainly), then lets the next one launch, whose blocks fill
-// the SMs that this one's last blocks leave idle.
+// was launched plainly), then lets the next one launch: its launch and its
+// blocks' start then overlap this kernel's run instead of following it.
 __device__ __forceinline__ void grid_dep_entry()
 {
 #if defined(__CUDA_ARCH__) && __CUDA_ARCH__ >= 900

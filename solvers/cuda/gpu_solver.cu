@@ -7,7 +7,8 @@
 //   k_vec<STEP>  -> the Jacobi+Chebyshev step and the linear terms
 //   k_tet_*      -> elastic (and spring) energy/gradient or Hessian product
 //   k_decide     -> per-sample safeguard: accept, or undo and restart
-// replayed from CUDA graphs of GRAPH_BLOCK iterations when graphs are on.
+// replayed from CUDA graphs of c.graph_block iterations when graphs are on,
+// each kernel a programmatic dependent of the one before it when c.pdl.
 //
 // Precision. In double mode every step is the CPU's (forward_chebyshev.c,
 // adjoint_chebyshev.c, warm_start.c, fit_state.c), up to the order of
@@ -150,7 +151,7 @@ template <class T> struct Ctx : Base {
     double *h_eta = nullptr, *h_grad = nullptr;
     SampleOut *h_out = nullptr;
     int *h_nact = nullptr;
-    // CUDA graphs of GRAPH_BLOCK iterations: [0] forward, [1] adjoint
+    // CUDA graphs of graph_block iterations: [0] forward, [1] adjoint
     cudaGraphExec_t gexec[2] = {nullptr, nullptr};
     long g_launches[2] = {0, 0};
     double g_bytes[2] = {0, 0};
@@ -779,10 +780,36 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
     return 0;
 }
 
+// Programmatic dependent launches are safe only for kernels that contain
+// grid_dep_entry's wait, which is compiled for compute capability 9.0 and
+// later, on a device that has it; otherwise they stay off.
+static int pdl_supported()
+{
+#ifdef ED_GPU_EMULATE
+    return 1; /* launches run one after another */
+#else
+    int dev = 0, major = 0;
+    cudaFuncAttributes fa;
+    if (cudaGetDevice(&dev) != cudaSuccess ||
+        cudaDeviceGetAttribute(&major, cudaDevAttrComputeCapabilityMajor, dev) != cudaSuccess ||
+        cudaFuncGetAttributes(&fa, k_reset) != cudaSuccess) {
+        (void)cudaGetLastError();
+        return 0;
+    }
+    if (major >= 9 && fa.binaryVersion >= 90)
+        return 1;
+    ed_log(2, "GPU: programmatic dependent launches off (device %d.x, kernels built for %d.%d)",
+           major, fa.binaryVersion / 10, fa.binaryVersion % 10);
+    return 0;
+#endif
+}
+
 template <class T>
 static int set_variant(Ctx<T> &c, int gather, int graphs, int batch, int fused, int pdl,
                        ed_err *err)
 {
+    if (pdl && !pdl_supported())
+        pdl = 0;
     if (gather && !c.contrib && dalloc(c, &c.contrib, 3 * (size_t)c.nrun * c.J, err))
         return -1;
     if ((gather != 0) != c.gather || (batch != 0) != c.batch || (fused != 0) != c.fused_decide ||
