@@ -125,12 +125,13 @@ int fs_init(ed_fit_state *fs, const ed_system *sys, const ed_fit_opts *o, const 
             goto fail;
         }
         /* in double whatever the fit's precision: float cannot reach cheb_tol */
-        double t0 = ed_now();
-        if (o->device_gpu && (ed_gpu_create(&fs->gpu_ex, sys, 0, err) ||
-                              ed_gpu_set_tolerance(fs->gpu_ex, o->cheb_tol, err)))
-            goto fail;
-        if (o->device_gpu)
+        if (o->device_gpu) {
+            double t0 = ed_now();
+            if (ed_gpu_create(&fs->gpu_ex, sys, 0, err) ||
+                ed_gpu_set_tolerance(fs->gpu_ex, o->cheb_tol, err))
+                goto fail;
             ed_log(2, "GPU: exact solver (double) set up in %.2f s", ed_now() - t0);
+        }
     }
     return 0;
 fail:

@@ -1124,29 +1124,36 @@ extern "C" int ed_gpu_create_ordered(ed_gpu **gp, const ed_system *sys, int use_
     return 0;
 }
 
+// An environment switch: def if NAME is unset, 0 or 1 if so set, else -1
+// with an error naming it.
+static int env_switch(const char *name, int def, ed_err *err)
+{
+    const char *v = getenv(name);
+    if (!v)
+        return def;
+    if (strcmp(v, "0") && strcmp(v, "1"))
+        return ed_errf(err, "%s: unknown value '%s' (0 or 1)", name, v);
+    return v[0] == '1';
+}
+
 extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, ed_err *err)
 {
     *gp = nullptr;
-    const char *ord = getenv("EDBENCH_GPU_ORDER"), *sc = getenv("EDBENCH_GPU_SCATTER"),
-               *gr = getenv("EDBENCH_GPU_GRAPHS"), *ba = getenv("EDBENCH_GPU_BATCH"),
-               *fu = getenv("EDBENCH_GPU_FUSED"), *pd = getenv("EDBENCH_GPU_PDL");
+    const char *ord = getenv("EDBENCH_GPU_ORDER"), *sc = getenv("EDBENCH_GPU_SCATTER");
     if (ord && strcmp(ord, "mesh") && strcmp(ord, "morton"))
         return ed_errf(err, "EDBENCH_GPU_ORDER: unknown value '%s' (mesh or morton)", ord);
     if (sc && strcmp(sc, "atomic") && strcmp(sc, "gather"))
         return ed_errf(err, "EDBENCH_GPU_SCATTER: unknown value '%s' (atomic or gather)", sc);
-    if (gr && strcmp(gr, "0") && strcmp(gr, "1"))
-        return ed_errf(err, "EDBENCH_GPU_GRAPHS: unknown value '%s' (0 or 1)", gr);
-    if (ba && strcmp(ba, "0") && strcmp(ba, "1"))
-        return ed_errf(err, "EDBENCH_GPU_BATCH: unknown value '%s' (0 or 1)", ba);
-    if (fu && strcmp(fu, "0") && strcmp(fu, "1"))
-        return ed_errf(err, "EDBENCH_GPU_FUSED: unknown value '%s' (0 or 1)", fu);
-    if (pd && strcmp(pd, "0") && strcmp(pd, "1"))
-        return ed_errf(err, "EDBENCH_GPU_PDL: unknown value '%s' (0 or 1)", pd);
+    int graphs, batch, fused, pdl;
+    if ((graphs = env_switch("EDBENCH_GPU_GRAPHS", 1, err)) < 0 ||
+        (batch = env_switch("EDBENCH_GPU_BATCH", 0, err)) < 0 ||
+        (fused = env_switch("EDBENCH_GPU_FUSED", 0, err)) < 0 ||
+        (pdl = env_switch("EDBENCH_GPU_PDL", 1, err)) < 0)
+        return -1;
     ed_gpu *g = nullptr;
     if (ed_gpu_create_ordered(&g, sys, use_float, ord && !strcmp(ord, "mesh"), err))
         return -1;
-    if (ed_gpu_configure(g, sc && !strcmp(sc, "gather"), gr ? atoi(gr) : 1, ba ? atoi(ba) : 0,
-                         fu ? atoi(fu) : 0, pd ? atoi(pd) : 1, err)) {
+    if (ed_gpu_configure(g, sc && !strcmp(sc, "gather"), graphs, batch, fused, pdl, err)) {
         ed_gpu_destroy(g);
         return -1;
     }
