@@ -38,6 +38,10 @@ static const layout layouts[] = {
     {"morton-atomic-batch-fused", 0, 0, 1, 1, 1, 0},
     {"morton-atomic-pdl", 0, 0, 1, 0, 0, 1},
     {"mesh-atomic-pdl", 1, 0, 1, 0, 0, 1},
+    {"morton-atomic-batch-pdl", 0, 0, 1, 1, 0, 1},
+    {"mesh-atomic-batch-pdl", 1, 0, 1, 1, 0, 1},
+    {"mesh-atomic-fused-pdl", 1, 0, 1, 0, 1, 1},
+    {"mesh-atomic-batch-fused-pdl", 1, 0, 1, 1, 1, 1},
 };
 #define NLAYOUT (int)(sizeof layouts / sizeof layouts[0])
 
@@ -131,6 +135,9 @@ int cmd_bench_gpu(int argc, char **argv)
                 "                         as morton-atomic (mesh-atomic), each kernel launched as\n"
                 "                         a programmatic dependent of the one before it\n"
                 "                         (morton-atomic-pdl is fit --device gpu's default)\n"
+                "    morton-atomic-batch-pdl, mesh-atomic-batch-pdl, mesh-atomic-fused-pdl,\n"
+                "    mesh-atomic-batch-fused-pdl\n"
+                "                         the same switches combined\n"
                 "  Appends nothing: FILE.csv is written anew, one row per variant as it is\n"
                 "  measured (bandwidth from the kernels' traffic model, mesh data counted\n"
                 "  per sample). Each row also gives its results' relative difference from\n"

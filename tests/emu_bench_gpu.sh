@@ -22,7 +22,8 @@ python3 - "$T/b.csv" <<'PY'
 import csv, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
 layouts = {"morton-atomic", "morton-gather", "mesh-atomic", "mesh-gather", "morton-atomic-plain", "morton-atomic-batch", "morton-gather-batch",
-           "morton-atomic-fused", "morton-atomic-batch-fused", "morton-atomic-pdl", "mesh-atomic-pdl"}
+           "morton-atomic-fused", "morton-atomic-batch-fused", "morton-atomic-pdl", "mesh-atomic-pdl",
+           "morton-atomic-batch-pdl", "mesh-atomic-batch-pdl", "mesh-atomic-fused-pdl", "mesh-atomic-batch-fused-pdl"}
 assert len(rows) == 2 * len(layouts), "%d rows" % len(rows)
 for r in rows:
     tol = 1e-10 if r["precision"] == "double" else 1e-3
