@@ -197,4 +197,7 @@ if(EDBENCH_GPU_EMULATION AND NOT EDBENCH_SANITIZE)
   add_test(NAME emu_bench_gpu COMMAND bash ${CMAKE_SOURCE_DIR}/tests/emu_bench_gpu.sh $<TARGET_FILE:edbench_emu>)
   set_tests_properties(emu_bench_gpu PROPERTIES LABELS emu
     ENVIRONMENT "OMP_NUM_THREADS=2;OMP_WAIT_POLICY=PASSIVE;OPENBLAS_NUM_THREADS=1")
+  add_test(NAME emu_gpu_translated COMMAND bash ${CMAKE_SOURCE_DIR}/tests/emu_gpu_translated.sh $<TARGET_FILE:edbench> $<TARGET_FILE:edbench_emu>)
+  set_tests_properties(emu_gpu_translated PROPERTIES LABELS emu
+    ENVIRONMENT "OMP_NUM_THREADS=2;OMP_WAIT_POLICY=PASSIVE;OPENBLAS_NUM_THREADS=1")
 endif()

@@ -13,6 +13,19 @@ ED_HD void ED_FN(ed_k_deformation)(const ED_REAL *xs, const ED_REAL *Bm, ED_REAL
                 Ds[3 * i + 0] * Bm[0 + j] + Ds[3 * i + 1] * Bm[3 + j] + Ds[3 * i + 2] * Bm[6 + j];
 }
 
+/* The same F from the 4 vertex displacements us[12] (u = x - X, so that
+ * Ds = Dm + Du and F = I + Du Bm). The GPU stores displacements: in float,
+ * a stored position is rounded to eps |x| and its edge vectors to eps |x|
+ * too, whereas Du is rounded to eps |u|, which is far smaller where the
+ * mesh is far from its origin or deforms little. */
+ED_HD void ED_FN(ed_k_deformation_disp)(const ED_REAL *us, const ED_REAL *Bm, ED_REAL *F)
+{
+    ED_FN(ed_k_deformation)(us, Bm, F);
+    F[0] += 1;
+    F[4] += 1;
+    F[8] += 1;
+}
+
 /* dF for vertex displacements dxs[12] (same map as F, linear). */
 ED_HD void ED_FN(ed_k_ddeformation)(const ED_REAL *dxs, const ED_REAL *Bm, ED_REAL *dF)
 {
@@ -171,25 +184,38 @@ ED_HD void ED_FN(ed_k_scatter_stress)(const ED_REAL *P, const ED_REAL *Bm, ED_RE
 
 /* Energy vol*Psi and its gradient grad[12] (not the force: force = -grad).
  * Returns +inf for an inverted tet (grad zeroed). */
-ED_HD ED_REAL ED_FN(ed_k_energy_grad)(const ED_REAL *c, const ED_REAL *Bm, ED_REAL vol,
-                                      const ED_REAL *xs, ED_REAL *grad)
+ED_HD ED_REAL ED_FN(ed_k_energy_grad_at)(const ED_REAL *c, const ED_REAL *F, const ED_REAL *Bm,
+                                         ED_REAL vol, ED_REAL *grad)
 {
-    ED_REAL F[9], P[9];
-    ED_FN(ed_k_deformation)(xs, Bm, F);
+    ED_REAL P[9];
     ED_REAL psi = ED_FN(ed_k_pk1)(c, F, P);
     ED_FN(ed_k_scatter_stress)(P, Bm, vol, grad);
     return vol * psi;
 }
-
-/* Hessian-vector product of the tet energy: out[12] = H_t dxs. */
-ED_HD void ED_FN(ed_k_hvp)(const ED_REAL *c, const ED_REAL *Bm, ED_REAL vol, const ED_REAL *xs,
-                           const ED_REAL *dxs, ED_REAL *out)
+ED_HD ED_REAL ED_FN(ed_k_energy_grad)(const ED_REAL *c, const ED_REAL *Bm, ED_REAL vol,
+                                      const ED_REAL *xs, ED_REAL *grad)
 {
-    ED_REAL F[9], dF[9], dP[9];
+    ED_REAL F[9];
     ED_FN(ed_k_deformation)(xs, Bm, F);
+    return ED_FN(ed_k_energy_grad_at)(c, F, Bm, vol, grad);
+}
+
+/* Hessian-vector product of the tet energy: out[12] = H_t dxs (at F, or at
+ * the positions xs). */
+ED_HD void ED_FN(ed_k_hvp_at)(const ED_REAL *c, const ED_REAL *F, const ED_REAL *Bm, ED_REAL vol,
+                              const ED_REAL *dxs, ED_REAL *out)
+{
+    ED_REAL dF[9], dP[9];
     ED_FN(ed_k_ddeformation)(dxs, Bm, dF);
     ED_FN(ed_k_dpk1)(c, F, dF, dP);
     ED_FN(ed_k_scatter_stress)(dP, Bm, vol, out);
+}
+ED_HD void ED_FN(ed_k_hvp)(const ED_REAL *c, const ED_REAL *Bm, ED_REAL vol, const ED_REAL *xs,
+                           const ED_REAL *dxs, ED_REAL *out)
+{
+    ED_REAL F[9];
+    ED_FN(ed_k_deformation)(xs, Bm, F);
+    ED_FN(ed_k_hvp_at)(c, F, Bm, vol, dxs, out);
 }
 
 /* dP/dF as a 9x9 matrix A (A[m][n] = dP_m / dF_n). */
@@ -303,11 +329,10 @@ ED_HD void ED_FN(ed_k_hessian)(const ED_REAL *c, const ED_REAL *Bm, ED_REAL vol,
 }
 
 /* 3x3 diagonal blocks of the element Hessian, D[4][9] (for block Jacobi). */
-ED_HD void ED_FN(ed_k_hessian_diag_blocks)(const ED_REAL *c, const ED_REAL *Bm, ED_REAL vol,
-                                           const ED_REAL *xs, int project, ED_REAL *D)
+ED_HD void ED_FN(ed_k_hessian_diag_blocks_at)(const ED_REAL *c, const ED_REAL *F, const ED_REAL *Bm,
+                                              ED_REAL vol, int project, ED_REAL *D)
 {
-    ED_REAL F[9], A[81], beta[12];
-    ED_FN(ed_k_deformation)(xs, Bm, F);
+    ED_REAL A[81], beta[12];
     ED_FN(ed_k_stress_jacobian)(c, F, A);
     if (project)
         ED_FN(ed_k_project_psd9)(A);
@@ -321,4 +346,11 @@ ED_HD void ED_FN(ed_k_hessian_diag_blocks)(const ED_REAL *c, const ED_REAL *Bm, 
                         s += beta[3 * a + j] * A[9 * (3 * i + j) + 3 * k + l] * beta[3 * a + l];
                 D[9 * a + 3 * i + k] = vol * s;
             }
+}
+ED_HD void ED_FN(ed_k_hessian_diag_blocks)(const ED_REAL *c, const ED_REAL *Bm, ED_REAL vol,
+                                           const ED_REAL *xs, int project, ED_REAL *D)
+{
+    ED_REAL F[9];
+    ED_FN(ed_k_deformation)(xs, Bm, F);
+    ED_FN(ed_k_hessian_diag_blocks_at)(c, F, Bm, vol, project, D);
 }

@@ -17,6 +17,8 @@
 #          type2-inexact with gradient descent and with --lbfgs);
 #   exact  the same for type2-exact and type3-exact (solves to the
 #          Chebyshev tolerance on the device) on the small cube;
+#   moved  float on the GPU against double on the CPU on a copy of the
+#          small cube moved 1000 m from the origin (tests/emu_gpu_translated.sh);
 #   fits   on the teddy, type2-inexact fits at A = B = 256 for
 #          $LAYOUT_FIT_TIME seconds (default 30) each, in the fastest layout
 #          of the teddy's table, for s/iter and time to a k error:
@@ -54,6 +56,12 @@ step_exact() {
         timeout 150 bash tests/emu_fit_gpu.sh "$E" "$E" "$OUT/exact" >"$OUT/exact.log" 2>&1
     echo "exact agreement: exit $?, at $((SECONDS - T0)) s"
     tail -n 6 "$OUT/exact.log"
+}
+
+step_moved() {
+    OMP_NUM_THREADS=8 timeout 120 bash tests/emu_gpu_translated.sh "$E" "$E" >"$OUT/moved.log" 2>&1
+    echo "moved-copy agreement: exit $?, at $((SECONDS - T0)) s"
+    tail -n 3 "$OUT/moved.log"
 }
 
 step_problem() {
@@ -118,7 +126,7 @@ step_ncu() {
 
 for s in ${LAYOUT_STEPS:-test teddy agree exact skull fits ncu}; do
     case $s in
-    test | agree | exact | fits | ncu) "step_$s" ;;
+    test | agree | exact | moved | fits | ncu) "step_$s" ;;
     teddy | cube | skull) step_problem "$s" ;;
     teddy@* | cube@* | skull@*) step_problem "${s%@*}" "${s#*@}" ;;
     *) echo "device_layouts.sh: unknown step '$s'" >&2 ;;

@@ -35,6 +35,9 @@ typedef struct ed_gpu ed_gpu;
  * kernels in float (the ed_k_*_f instantiations); energies, misfits and
  * dot products are always accumulated in double (see gpu_solver.cu for the
  * float-mode safeguards). All states start at the rest shape, lam at 0.
+ * The device stores the forward states as displacements from the rest
+ * shape (float precision then does not depend on where the mesh lies);
+ * every position that crosses this API is a position.
  * The device numbers vertices along a Morton curve of the rest shape and
  * tets by their lowest vertex (memory locality; gpu_solver.cu, renumber);
  * inputs and outputs stay in the mesh's numbering.

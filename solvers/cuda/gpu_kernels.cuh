@@ -168,56 +168,72 @@ template <class T> struct DMesh {
 };
 
 // Springs of all samples, concatenated: sample j owns [off[j], off[j+1]).
+// anchor is the anchor's offset from its vertex's rest position (anchor -
+// X_v), since the states are displacements.
 template <class T> struct DSprings {
     const int *off, *v;
     const T *anchor, *stiff;
 };
 
 // ---- precision dispatch onto the shared per-tet kernels -------------------
+// The device's forward states are displacements u = x - X (see gpu_solver.cu,
+// "States"), so F comes from ed_k_deformation_disp; the rest is the CPU's.
 __device__ __forceinline__ double kern_energy_grad(const double *c, const double *Bm, double vol,
-                                                   const double *xs, double *g)
+                                                   const double *us, double *g)
 {
-    return ed_k_energy_grad(c, Bm, vol, xs, g);
+    double F[9];
+    ed_k_deformation_disp(us, Bm, F);
+    return ed_k_energy_grad_at(c, F, Bm, vol, g);
 }
 __device__ __forceinline__ float kern_energy_grad(const float *c, const float *Bm, float vol,
-                                                  const float *xs, float *g)
+                                                  const float *us, float *g)
 {
-    return ed_k_energy_grad_f(c, Bm, vol, xs, g);
+    float F[9];
+    ed_k_deformation_disp_f(us, Bm, F);
+    return ed_k_energy_grad_at_f(c, F, Bm, vol, g);
 }
 __device__ __forceinline__ void kern_hvp(const double *c, const double *Bm, double vol,
-                                         const double *xs, const double *dxs, double *o)
+                                         const double *us, const double *dxs, double *o)
 {
-    ed_k_hvp(c, Bm, vol, xs, dxs, o);
+    double F[9];
+    ed_k_deformation_disp(us, Bm, F);
+    ed_k_hvp_at(c, F, Bm, vol, dxs, o);
 }
 __device__ __forceinline__ void kern_hvp(const float *c, const float *Bm, float vol,
-                                         const float *xs, const float *dxs, float *o)
+                                         const float *us, const float *dxs, float *o)
 {
-    ed_k_hvp_f(c, Bm, vol, xs, dxs, o);
+    float F[9];
+    ed_k_deformation_disp_f(us, Bm, F);
+    ed_k_hvp_at_f(c, F, Bm, vol, dxs, o);
 }
 __device__ __forceinline__ void kern_diag_blocks(const double *c, const double *Bm, double vol,
-                                                 const double *xs, double *D)
+                                                 const double *us, double *D)
 {
-    ed_k_hessian_diag_blocks(c, Bm, vol, xs, 0, D);
+    double F[9];
+    ed_k_deformation_disp(us, Bm, F);
+    ed_k_hessian_diag_blocks_at(c, F, Bm, vol, 0, D);
 }
 __device__ __forceinline__ void kern_diag_blocks(const float *c, const float *Bm, float vol,
-                                                 const float *xs, float *D)
+                                                 const float *us, float *D)
 {
-    ed_k_hessian_diag_blocks_f(c, Bm, vol, xs, 0, D);
+    float F[9];
+    ed_k_deformation_disp_f(us, Bm, F);
+    ed_k_hessian_diag_blocks_at_f(c, F, Bm, vol, 0, D);
 }
 
-// Tet energy vol * Psi evaluated in double from (float) positions: the
+// Tet energy vol * Psi evaluated in double from (float) displacements: the
 // float-mode forward monitors the true energy of its float iterates, so the
 // safeguard (a rise above ED_CHEB_RISE_TOL |E|) means the same as on the CPU.
 template <class T>
 __device__ __forceinline__ double tet_energy_double(const double *c, const T *Bm, T vol,
-                                                    const T *xs)
+                                                    const T *us)
 {
-    double xd[12], Bd[9], F[9], phi[3];
+    double ud[12], Bd[9], F[9], phi[3];
     for (int i = 0; i < 12; i++)
-        xd[i] = (double)xs[i];
+        ud[i] = (double)us[i];
     for (int i = 0; i < 9; i++)
         Bd[i] = (double)Bm[i];
-    ed_k_deformation(xd, Bd, F);
+    ed_k_deformation_disp(ud, Bd, F);
     if (ed_k_basis_energy(F, phi))
         return INFINITY;
     return (double)vol * (c[0] * phi[0] + c[1] * phi[1] + c[2] * phi[2]);
@@ -431,11 +447,14 @@ __device__ __forceinline__ void decide_if_last(const Decide &d, SampleCtl *ctl, 
 //   x_out = omega (x - alpha D^-1 g - x_prev) + x_prev,
 // and, in both modes, g_out = -b at x_out with -b.x_out added to the
 // sample's En (b = f_ext for the forward, r for the adjoint, none if NULL).
+// The forward's x is a displacement u = x - X, so bX (if not NULL) holds
+// each sample's f_ext.X, and -bX[j] is added too: En is then the CPU's
+// energy, whose size sets the safeguard's tolerance.
 // !STEP: only the second part, at x_out as given (start of a solve).
 template <class T, bool STEP>
 __global__ void __launch_bounds__(TPB)
     k_vec(SampleCtl *ctl, VRef<T> xc, VRef<T> xp, VRef<T> gc, const T *__restrict__ Dinv,
-          VRef<T> xo, VRef<T> go, const T *__restrict__ b, int nv)
+          VRef<T> xo, VRef<T> go, const T *__restrict__ b, const double *__restrict__ bX, int nv)
 {
     grid_dep_entry();
     int j = blockIdx.y;
@@ -453,11 +472,11 @@ __global__ void __launch_bounds__(TPB)
             const T *x = at(xc, c, j, n) + 3 * (size_t)v;
             const T *xq = at(xp, c, j, n) + 3 * (size_t)v;
             const T *g = at(gc, c, j, n) + 3 * (size_t)v;
-            const T *B = Dinv + ((size_t)j * nv + v) * 9;
+            const T *B = Dinv + ((size_t)j * nv + v) * 6; /* packed, see k_invert */
             T alpha = (T)c->alpha, omega = (T)c->omega;
             T g0 = g[0], g1 = g[1], g2 = g[2];
-            T y[3] = {B[0] * g0 + B[1] * g1 + B[2] * g2, B[3] * g0 + B[4] * g1 + B[5] * g2,
-                      B[6] * g0 + B[7] * g1 + B[8] * g2};
+            T y[3] = {B[0] * g0 + B[1] * g1 + B[2] * g2, B[1] * g0 + B[3] * g1 + B[4] * g2,
+                      B[2] * g0 + B[4] * g1 + B[5] * g2};
             for (int i = 0; i < 3; i++) {
                 T xh = x[i] - alpha * y[i];
                 xn[i] = omega * (xh - xq[i]) + xq[i];
@@ -478,6 +497,10 @@ __global__ void __launch_bounds__(TPB)
         } else {
             for (int i = 0; i < 3; i++)
                 gov[i] = 0;
+        }
+        if (bX && v == 0) {
+            e -= bX[j];
+            ea += fabs(bX[j]);
         }
     }
     block_add(e, ea, &c->En, &c->Eabs);
@@ -622,8 +645,8 @@ template <class T> constexpr int tet_batch()
     return sizeof(T) == sizeof(float) ? 4 : 2;
 }
 
-// Energy and gradient at x (ed_system_energy without the linear term, which
-// k_vec wrote) for the samples [SJ blockIdx.y, SJ blockIdx.y + SJ) that are
+// Energy and gradient at the displacements x (ed_system_energy without the
+// linear term, which k_vec wrote) for the samples [SJ blockIdx.y, SJ blockIdx.y + SJ) that are
 // not done: tets in blocks [0, nbt), then the samples' springs
 //   E += stiff/2 |x_v - anchor|^2,  g_v += stiff (x_v - anchor).
 // An inverted tet sets the sample's `bad` (energy +inf, as on the CPU).
@@ -782,8 +805,11 @@ __global__ void __launch_bounds__(TPB_T, tet_min_blocks<T, true>())
 }
 
 // Block-Jacobi diagonal (ed_jacobi_blocks): per tet the 4 diagonal 3x3
-// blocks of its Hessian (not projected) summed into D (9 per vertex per
-// sample); springs add stiff to the diagonal.
+// blocks of its Hessian (not projected) summed into D, springs adding stiff
+// to the diagonal. D holds the upper triangle of each vertex's block,
+// packed (D00 D01 D02 D11 D12 D22, 6 per vertex per sample): the CPU's
+// inversion reads only those entries, and its inverse is symmetric, so
+// k_vec reads 6 numbers per vertex instead of 9.
 template <class T>
 __global__ void __launch_bounds__(TPB_T)
     k_diag(SampleCtl *ctl, DMesh<T> m, DSprings<T> sp, VRef<T> xr, T *D, int nbt)
@@ -793,7 +819,7 @@ __global__ void __launch_bounds__(TPB_T)
     SampleCtl *c = ctl + j;
     if (c->done)
         return;
-    T *Dj = D + (size_t)j * 9 * m.nv;
+    T *Dj = D + (size_t)j * 6 * m.nv;
     if ((int)blockIdx.x < nbt) {
         int t = blockIdx.x * blockDim.x + threadIdx.x;
         if (t >= m.nt)
@@ -804,16 +830,18 @@ __global__ void __launch_bounds__(TPB_T)
         load_tet(m, t, vv, Bm, cc, &vol);
         gather12(x, vv, xs);
         kern_diag_blocks(cc, Bm, vol, xs, Dl);
+        const int up[6] = {0, 1, 2, 4, 5, 8};
         for (int a = 0; a < 4; a++)
-            for (int e = 0; e < 9; e++)
-                atomicAdd(&Dj[9 * (size_t)vv[a] + e], Dl[9 * a + e]);
+            for (int e = 0; e < 6; e++)
+                atomicAdd(&Dj[6 * (size_t)vv[a] + e], Dl[9 * a + up[e]]);
     } else {
         int s = sp.off[j] + (blockIdx.x - nbt) * blockDim.x + threadIdx.x;
         if (s >= sp.off[j + 1])
             return;
         int v = sp.v[s];
-        for (int i = 0; i < 3; i++)
-            atomicAdd(&Dj[9 * (size_t)v + 4 * i], sp.stiff[s]);
+        atomicAdd(&Dj[6 * (size_t)v + 0], sp.stiff[s]);
+        atomicAdd(&Dj[6 * (size_t)v + 3], sp.stiff[s]);
+        atomicAdd(&Dj[6 * (size_t)v + 5], sp.stiff[s]);
     }
 }
 
@@ -844,7 +872,8 @@ __device__ __forceinline__ int invert_spd3(double *A)
 }
 
 // Inverts the summed blocks in place (in double), with the CPU's fallback:
-// a block that is not positive definite becomes diag(1/|D_ii|).
+// a block that is not positive definite becomes diag(1/|D_ii|). Blocks
+// packed as in k_diag, in and out.
 template <class T>
 __global__ void __launch_bounds__(TPB) k_invert(SampleCtl *ctl, T *D, int nv, int *nfallback)
 {
@@ -855,10 +884,16 @@ __global__ void __launch_bounds__(TPB) k_invert(SampleCtl *ctl, T *D, int nv, in
     int v = blockIdx.x * blockDim.x + threadIdx.x;
     if (v >= nv)
         return;
-    T *B = D + ((size_t)j * nv + v) * 9;
+    T *B = D + ((size_t)j * nv + v) * 6;
+    const int up[6] = {0, 1, 2, 4, 5, 8};
     double A[9], save[9];
+    for (int e = 0; e < 6; e++)
+        A[up[e]] = (double)B[e];
+    A[3] = A[1]; /* the lower triangle, which invert_spd3 does not read */
+    A[6] = A[2];
+    A[7] = A[5];
     for (int i = 0; i < 9; i++)
-        A[i] = save[i] = (double)B[i];
+        save[i] = A[i];
     if (invert_spd3(A)) {
         atomicAdd(nfallback, 1);
         for (int i = 0; i < 9; i++)
@@ -868,8 +903,8 @@ __global__ void __launch_bounds__(TPB) k_invert(SampleCtl *ctl, T *D, int nv, in
             A[4 * i] = dii > 0 ? 1.0 / dii : 0.0;
         }
     }
-    for (int i = 0; i < 9; i++)
-        B[i] = (T)A[i];
+    for (int e = 0; e < 6; e++)
+        B[e] = (T)A[up[e]];
 }
 
 // ---- helpers over all samples (no `done` test) --------------------------------
@@ -995,7 +1030,9 @@ __global__ void __launch_bounds__(TPB)
 }
 
 // Misfit (ed_misfit): acc[j][idx] += sum |x_v - y|^2 over the sample's
-// markers (in double); r (if non-NULL, zeroed) += S^T (S x - y).
+// markers (in double); r (if non-NULL, zeroed) += S^T (S x - y). With x the
+// displacement u, y holds the marker's offset from its vertex's rest
+// position (y - X_v), so that x_v - y is the same difference.
 template <class T>
 __global__ void __launch_bounds__(TPB)
     k_misfit(SampleCtl *ctl, const int *__restrict__ off, const int *__restrict__ mv,

@@ -28,6 +28,18 @@
 //     the CPU's ED_CHEB_RISE_TOL |Q|), the float noise level of Q, since otherwise
 //     rounding alone would trigger resets and shrink alpha near convergence;
 //   - energies, quadratics, misfits and dot products accumulate in double.
+//
+// States. The forward's states (x, x_prev, the trial and the pools' copies)
+// are displacements u = x - X on the device, in both precisions; the host
+// sees positions (states_io converts in double). In float this is what
+// makes the result independent of where the mesh lies: a float position is
+// rounded to FLT_EPSILON |x|, so an edge vector, and F, carry an error
+// FLT_EPSILON |x| / h that a translation of the mesh alone makes as large
+// as one likes, while a displacement's error is FLT_EPSILON |u|. Springs
+// and markers are stored as offsets from their vertex's rest position, and
+// the energy's constant -f_ext.X is added per sample (k_vec), so energies,
+// misfits and residuals are the CPU's. The adjoint's lam is not a position
+// and is stored as is.
 #ifdef ED_GPU_EMULATE
 #include "gpu_emulate.h" /* host emulation for machines without a GPU (CI) */
 #else
@@ -95,6 +107,7 @@ struct Base {
     // The device numbering (see renumber()): device vertex i is the mesh's
     // vertex v_old[i], device tet t is the mesh's tet t_old[t].
     std::vector<int> v_old, t_old;
+    std::vector<double> X; // rest positions in the device numbering (3 nv)
     // A per-vertex 3-vector from the mesh's numbering to the device's, and back.
     template <class T> void to_device_order(const double *h, T *d) const
     {
@@ -142,6 +155,7 @@ template <class T> struct Ctx : Base {
     SampleOut *out = nullptr;
     int *nfallback = nullptr;
     double *fnorm = nullptr;  // |f_ext| per sample (ed_system's fext_norm)
+    double *fX = nullptr;     // f_ext.X per sample (k_vec: the energy's constant)
     int *nact = nullptr;      // with a tolerance: samples still iterating (k_active)
     unsigned *dcnt = nullptr; // per grid row: blocks finished (decide_if_last), 0 between launches
     int fused_decide = 0;     // the decision inside the iteration's last kernel
@@ -286,11 +300,12 @@ static int launch(Base &c, void (*kern)(P...), dim3 grid, int tpb, double bytes,
 // ---- traffic estimates (bytes loaded + stored; atomics count twice) ---------
 template <class T> struct Traffic {
     static constexpr double S = sizeof(T);
-    // per (sample, vertex) of k_vec: the step reads x, x_prev, g, D^-1 and
-    // writes x_new (21 S), else x is read (3 S); b is read (3 S) and g written (3 S)
+    // per (sample, vertex) of k_vec: the step reads x, x_prev, g, D^-1 (6,
+    // packed) and writes x_new (18 S), else x is read (3 S); b is read (3 S)
+    // and g written (3 S)
     static double vec(bool step, bool lin)
     {
-        return (step ? 21 : 3) * S + (lin ? 3 * S : 0) + 3 * S;
+        return (step ? 18 : 3) * S + (lin ? 3 * S : 0) + 3 * S;
     }
     // per (sample, tet) of the tet kernels: indices, Bm, vol, k (once per
     // sj samples in the batched kernels), gathered vectors; then per
@@ -371,10 +386,11 @@ template <class T> static int iteration(Ctx<T> &c, int mode, ed_err *err)
     VRef<T> xc = vslot(c.P3, 3, S_XC), xp = vslot(c.P3, 3, S_XP), xn = vslot(c.P3, 3, S_XN);
     VRef<T> gcur = vslot(c.P2, 2, S_GC), gnew = vslot(c.P2, 2, S_GN);
     const T *b = mode == 0 ? c.fext : c.r;
+    const double *bX = mode == 0 ? c.fX : nullptr;
     const Decide none = {nullptr, nullptr, nullptr},
                  dec = c.fused_decide ? Decide{c.prm, c.acc, c.dcnt} : none;
     if (launch(c, k_vec<T, true>, dim3(nblk(nv, TPB), J), TPB, (double)J * nv * Tr::vec(true, true),
-               err, c.ctl, xc, xp, gcur, (const T *)c.Dinv, xn, gnew, b, nv) ||
+               err, c.ctl, xc, xp, gcur, (const T *)c.Dinv, xn, gnew, b, bX, nv) ||
         tet_pass(c, mode, vfixed(c.xa, 1, 0), xn, gnew, c.tol > 0 ? none : dec, err))
         return -1;
     if (c.tol > 0 && launch_n(c, 2, k_res2<T>, dim3(nblk(nv, TPB), J), TPB,
@@ -476,12 +492,12 @@ template <class T> static int jacobi_blocks(Ctx<T> &c, VRef<T> x, ed_err *err)
     const int J = c.J, nv = c.nv, nt = c.nt;
     const unsigned nbt = nblk(nt, TPB_T), nbs = nblk(c.max_spr, TPB_T);
     const double S = sizeof(T);
-    CK(cudaMemsetAsync(c.Dinv, 0, sizeof(T) * 9 * (size_t)nv * J, c.st));
+    CK(cudaMemsetAsync(c.Dinv, 0, sizeof(T) * 6 * (size_t)nv * J, c.st));
     if (launch(c, k_diag<T>, dim3(nbt + nbs, J), TPB_T,
-               (double)J * nt * (16 + 23 * S + 72 * S) + J * 9.0 * nv * S, err, c.ctl, c.mesh(),
+               (double)J * nt * (16 + 23 * S + 48 * S) + J * 6.0 * nv * S, err, c.ctl, c.mesh(),
                c.springs(), x, c.Dinv, (int)nbt))
         return -1;
-    return launch(c, k_invert<T>, dim3(nblk(nv, TPB), J), TPB, (double)J * nv * 18 * S, err, c.ctl,
+    return launch(c, k_invert<T>, dim3(nblk(nv, TPB), J), TPB, (double)J * nv * 12 * S, err, c.ctl,
                   c.Dinv, nv, c.nfallback);
 }
 
@@ -495,7 +511,7 @@ static int evaluate(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, cons
     VRef<T> unused = vfixed(c.P3, 3, 0);
     if (launch(c, k_vec<T, false>, dim3(nblk(nv, TPB), J), TPB,
                (double)J * nv * Tr::vec(false, b != nullptr), err, c.ctl, unused, unused, unused,
-               (const T *)c.Dinv, x, g, b, nv))
+               (const T *)c.Dinv, x, g, b, (const double *)(b == c.fext ? c.fX : nullptr), nv))
         return -1;
     return tet_pass(c, hvp, xfix, x, g, Decide{nullptr, nullptr, nullptr}, err);
 }
@@ -674,6 +690,8 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
     // mesh, in the device numbering
     std::vector<int> v_new; // the inverse of c.v_old, for the mesh's indices
     renumber(c, m, order_mesh, v_new);
+    c.X.resize(n);
+    c.to_device_order(m->X, c.X.data());
     const std::vector<int> &t_old = c.t_old;
     {
         std::vector<int4> tv(nt);
@@ -699,18 +717,21 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
         std::vector<T> sa, sk;
         std::vector<double> my;
         std::vector<T> fe(n * J);
+        std::vector<double> fX(J);
         for (int j = 0; j < J; j++) {
             const ed_sample *s = &ds->samples[j];
             for (int q = 0; q < s->nspring; q++) {
                 sv.push_back(v_new[s->spring_v[q]]);
+                const double *Xv = m->X + 3 * (size_t)s->spring_v[q];
                 for (int i = 0; i < 3; i++)
-                    sa.push_back((T)s->anchor[3 * q + i]);
+                    sa.push_back((T)(s->anchor[3 * q + i] - Xv[i]));
                 sk.push_back((T)s->stiffness[q]);
             }
             for (int q = 0; q < s->nmarker; q++) {
                 mv.push_back(v_new[s->marker_v[q]]);
+                const double *Xv = m->X + 3 * (size_t)s->marker_v[q];
                 for (int i = 0; i < 3; i++)
-                    my.push_back(s->marker[3 * q + i]);
+                    my.push_back(s->marker[3 * q + i] - Xv[i]);
             }
             soff[j + 1] = soff[j] + s->nspring;
             moff[j + 1] = moff[j] + s->nmarker;
@@ -719,6 +740,10 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
             if (s->nmarker > c.max_mk)
                 c.max_mk = s->nmarker;
             c.to_device_order(sys->fext[j], &fe[(size_t)j * n]);
+            double fx = 0; /* with f_ext as the device holds it */
+            for (size_t i = 0; i < n; i++)
+                fx += (double)fe[(size_t)j * n + i] * c.X[i];
+            fX[j] = fx;
         }
         c.nspr = soff[J];
         c.nmk = moff[J];
@@ -727,7 +752,8 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
             dalloc(c, &c.mk_off, J + 1, err) || dalloc(c, &c.mk_v, mv.size(), err) ||
             dalloc(c, &c.mk_y, my.size(), err) || dalloc(c, &c.fext, n * J, err) ||
             upload(c.spr_off, soff.data(), J + 1, err) ||
-            upload(c.mk_off, moff.data(), J + 1, err) || upload(c.fext, fe.data(), n * J, err))
+            upload(c.mk_off, moff.data(), J + 1, err) || upload(c.fext, fe.data(), n * J, err) ||
+            dalloc(c, &c.fX, J, err) || upload(c.fX, fX.data(), J, err))
             return -1;
         if ((sv.size() && (upload(c.spr_v, sv.data(), sv.size(), err) ||
                            upload(c.spr_a, sa.data(), sa.size(), err) ||
@@ -740,7 +766,7 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
     size_t Jn = n * J;
     if (dalloc(c, &c.x, Jn, err) || dalloc(c, &c.xprev, Jn, err) || dalloc(c, &c.xt, Jn, err) ||
         dalloc(c, &c.lam, Jn, err) || dalloc(c, &c.xa, Jn, err) || dalloc(c, &c.P3, 3 * Jn, err) ||
-        dalloc(c, &c.P2, 2 * Jn, err) || dalloc(c, &c.Dinv, 3 * Jn, err) ||
+        dalloc(c, &c.P2, 2 * Jn, err) || dalloc(c, &c.Dinv, 2 * Jn, err) ||
         dalloc(c, &c.r, Jn, err) || dalloc(c, &c.aux, Jn, err) || dalloc(c, &c.ctl, J, err) ||
         dalloc(c, &c.prm, 1, err) || dalloc(c, &c.acc, (size_t)NACC * J, err) ||
         dalloc(c, &c.eta, J, err) || dalloc(c, &c.grad, nt, err) || dalloc(c, &c.out, J, err) ||
@@ -759,14 +785,10 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
     CK(cudaMemset(c.lam, 0, sizeof(T) * Jn));
     CK(cudaMemset(c.P3, 0, sizeof(T) * 3 * Jn));
     CK(cudaMemset(c.P2, 0, sizeof(T) * 2 * Jn));
-    {
-        std::vector<T> X(Jn);
-        for (int j = 0; j < J; j++)
-            c.to_device_order(m->X, &X[(size_t)j * n]);
-        if (upload(c.x, X.data(), Jn, err) || upload(c.xprev, X.data(), Jn, err) ||
-            upload(c.xt, X.data(), Jn, err))
-            return -1;
-    }
+    // the rest shape: displacement 0
+    CK(cudaMemset(c.x, 0, sizeof(T) * Jn));
+    CK(cudaMemset(c.xprev, 0, sizeof(T) * Jn));
+    CK(cudaMemset(c.xt, 0, sizeof(T) * Jn));
     // the plain copies and memsets above ran in the legacy stream, which the
     // context's (non-blocking) stream does not wait for
     CK(cudaDeviceSynchronize());
@@ -823,21 +845,28 @@ static int set_variant(Ctx<T> &c, int gather, int graphs, int batch, int fused, 
     return 0;
 }
 
+// Host states <-> device states. disp: the device holds displacements
+// (forward states), converted from and to the host's positions in double.
 template <class T>
-static int states_io(Ctx<T> &c, double *const *h, T *d, int to_device, ed_err *err)
+static int states_io(Ctx<T> &c, double *const *h, T *d, int to_device, int disp, ed_err *err)
 {
     // through the context's stream (ordered with its kernels), one sample at a time
     std::vector<T> buf(c.n);
+    std::vector<double> hd(c.n);
     for (int j = 0; j < c.J; j++) {
         T *dj = d + (size_t)j * c.n;
         if (to_device) {
-            c.to_device_order(h[j], buf.data());
+            c.to_device_order(h[j], hd.data());
+            for (size_t i = 0; i < c.n; i++)
+                buf[i] = (T)(disp ? hd[i] - c.X[i] : hd[i]);
             CK(cudaMemcpyAsync(dj, buf.data(), sizeof(T) * c.n, cudaMemcpyHostToDevice, c.st));
             CK(cudaStreamSynchronize(c.st));
         } else {
             CK(cudaMemcpyAsync(buf.data(), dj, sizeof(T) * c.n, cudaMemcpyDeviceToHost, c.st));
             CK(cudaStreamSynchronize(c.st));
-            c.to_mesh_order(buf.data(), h[j]);
+            for (size_t i = 0; i < c.n; i++)
+                hd[i] = disp ? c.X[i] + (double)buf[i] : (double)buf[i];
+            c.to_mesh_order(hd.data(), h[j]);
         }
     }
     return 0;
@@ -1184,11 +1213,11 @@ extern "C" int ed_gpu_upload_states(ed_gpu *g, double *const *x, double *const *
                                     double *const *lam, ed_err *err)
 {
     auto f = [&](auto &c) {
-        if (x && states_io(c, x, c.x, 1, err))
+        if (x && states_io(c, x, c.x, 1, 1, err))
             return -1;
-        if (xprev && states_io(c, xprev, c.xprev, 1, err))
+        if (xprev && states_io(c, xprev, c.xprev, 1, 1, err))
             return -1;
-        if (lam && states_io(c, lam, c.lam, 1, err))
+        if (lam && states_io(c, lam, c.lam, 1, 0, err))
             return -1;
         return 0;
     };
@@ -1197,13 +1226,13 @@ extern "C" int ed_gpu_upload_states(ed_gpu *g, double *const *x, double *const *
 
 extern "C" int ed_gpu_download_x(ed_gpu *g, double **x, ed_err *err)
 {
-    auto f = [&](auto &c) { return states_io(c, x, c.x, 0, err); };
+    auto f = [&](auto &c) { return states_io(c, x, c.x, 0, 1, err); };
     return DISPATCH(g, f);
 }
 
 extern "C" int ed_gpu_download_lam(ed_gpu *g, double **lam, ed_err *err)
 {
-    auto f = [&](auto &c) { return states_io(c, lam, c.lam, 0, err); };
+    auto f = [&](auto &c) { return states_io(c, lam, c.lam, 0, 0, err); };
     return DISPATCH(g, f);
 }
 
