@@ -21,7 +21,8 @@
 
 typedef struct {
     const char *name;
-    int order_mesh, gather, graphs, batch, fused, pdl;
+    int order; /* ED_GPU_ORDER_* */
+    int gather, graphs, batch, fused, pdl;
 } layout;
 
 /* "-fused": the per-sample decision of each inner iteration in the last
@@ -42,6 +43,7 @@ static const layout layouts[] = {
     {"mesh-atomic-batch-pdl", 1, 0, 1, 1, 0, 1},
     {"mesh-atomic-fused-pdl", 1, 0, 1, 0, 1, 1},
     {"mesh-atomic-batch-fused-pdl", 1, 0, 1, 1, 1, 1},
+    {"auto-atomic-pdl", ED_GPU_ORDER_AUTO, 0, 1, 0, 0, 1},
 };
 #define NLAYOUT (int)(sizeof layouts / sizeof layouts[0])
 
@@ -61,7 +63,7 @@ typedef struct {
 
 static int run_variant(const ed_system *sys, const layout *L, int use_float,
                        const ed_cheb_params *cp, int A, int B, int outer, ed_gpu_stats *st,
-                       outcome *res, ed_err *err)
+                       outcome *res, int *order_used, ed_err *err)
 {
     const int J = sys->nsamples, nt = sys->mesh->nt;
     const double *k = sys->ds->k0;
@@ -72,9 +74,10 @@ static int run_variant(const ed_system *sys, const layout *L, int use_float,
         ed_errf(err, "out of memory");
         goto out;
     }
-    if (ed_gpu_create_ordered(&g, sys, use_float, L->order_mesh, err) ||
+    if (ed_gpu_create_ordered(&g, sys, use_float, L->order, err) ||
         ed_gpu_configure(g, L->gather, L->graphs, L->batch, L->fused, L->pdl, err))
         goto out;
+    *order_used = ed_gpu_order_used(g);
     for (int it = 0; it <= outer; it++) {
         if (it == 1)
             ed_gpu_get_stats(g, st, 1); /* the first iteration is the warm-up */
@@ -134,10 +137,14 @@ int cmd_bench_gpu(int argc, char **argv)
                 "    morton-atomic-pdl, mesh-atomic-pdl\n"
                 "                         as morton-atomic (mesh-atomic), each kernel launched as\n"
                 "                         a programmatic dependent of the one before it\n"
-                "                         (morton-atomic-pdl is fit --device gpu's default)\n"
+                "                         (morton-atomic-pdl was fit --device gpu's default)\n"
                 "    morton-atomic-batch-pdl, mesh-atomic-batch-pdl, mesh-atomic-fused-pdl,\n"
                 "    mesh-atomic-batch-fused-pdl\n"
                 "                         the same switches combined\n"
+                "    auto-atomic-pdl      fit --device gpu's default: as the -pdl layouts, in\n"
+                "                         whichever numbering, the mesh's or Morton's, makes a\n"
+                "                         warp of 32 tets gather fewer 32-byte memory sectors\n"
+                "                         (the row's environment names the one chosen)\n"
                 "  Appends nothing: FILE.csv is written anew, one row per variant as it is\n"
                 "  measured (bandwidth from the kernels' traffic model, mesh data counted\n"
                 "  per sample). Each row also gives its results' relative difference from\n"
@@ -228,7 +235,8 @@ int cmd_bench_gpu(int argc, char **argv)
         for (int i = 0; i < nl; i++) {
             ed_gpu_stats st;
             outcome *o = i == 0 ? &ref : &cur;
-            if (run_variant(&sys, chosen[i], p, &cp, A, B, outer, &st, o, &err))
+            int order_used = 0;
+            if (run_variant(&sys, chosen[i], p, &cp, A, B, outer, &st, o, &order_used, &err))
                 goto done;
             double dm = fabs(o->misfit - ref.misfit) / fmax(fabs(ref.misfit), 1e-300), dg = 0;
             for (int t = 0; t < nt; t++)
@@ -238,13 +246,14 @@ int cmd_bench_gpu(int argc, char **argv)
             double fs = st.forward_s / outer, as = st.adjoint_s / outer;
             double fgb = st.bytes_forward / st.forward_s / 1e9;
             double agb = st.bytes_adjoint / st.adjoint_s / 1e9;
-            /* the environment that gives fit --device gpu this layout */
+            /* the environment that gives fit --device gpu this layout (for
+             * auto, the numbering that it chose) */
             char env[192];
             snprintf(env, sizeof env,
                      "EDBENCH_GPU_ORDER=%s EDBENCH_GPU_SCATTER=%s EDBENCH_GPU_GRAPHS=%d "
                      "EDBENCH_GPU_BATCH=%d EDBENCH_GPU_FUSED=%d EDBENCH_GPU_PDL=%d",
-                     L->order_mesh ? "mesh" : "morton", L->gather ? "gather" : "atomic", L->graphs,
-                     L->batch, L->fused, L->pdl);
+                     order_used == ED_GPU_ORDER_MESH ? "mesh" : "morton",
+                     L->gather ? "gather" : "atomic", L->graphs, L->batch, L->fused, L->pdl);
             fprintf(f,
                     "%s,%d,%d,%d,%s,%s,%s,%d,%d,%d,%.6f,%.6f,%.6f,%.1f,%.1f,%.0f,%.0f,%.12e,%.3e,"
                     "%.3e\n",
@@ -252,9 +261,14 @@ int cmd_bench_gpu(int argc, char **argv)
                     B, outer, fs, as, fs + as, fgb, agb, peak, (double)st.launches / outer,
                     o->misfit, dm, dg);
             fflush(f);
+            char label[64];
+            snprintf(label, sizeof label, "%s%s", L->name,
+                     L->order != ED_GPU_ORDER_AUTO     ? ""
+                     : order_used == ED_GPU_ORDER_MESH ? " (mesh)"
+                                                       : " (morton)");
             printf("  %-6s %-20s forward %.4f s, adjoint %.4f s, outer %.4f s; %.0f / %.0f GB/s "
                    "(%.0f%% / %.0f%% of peak); results differ by %.1e (misfit), %.1e (gradient)\n",
-                   p ? "float" : "double", L->name, fs, as, fs + as, fgb, agb,
+                   p ? "float" : "double", label, fs, as, fs + as, fgb, agb,
                    peak > 0 ? 100 * fgb / peak : 0, peak > 0 ? 100 * agb / peak : 0, dm, dg);
             fflush(stdout);
         }

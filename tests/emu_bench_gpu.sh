@@ -4,7 +4,9 @@
 # plain launches, samples batched, the decision fused or not, programmatic
 # dependent launches or not) gives the first layout's misfit and gradient up to the
 # order of floating-point sums (double 1e-10, float 1e-3 relative), one
-# whole CSV row per variant; bad options fail with exit 2, a bad
+# whole CSV row per variant; the default numbering (auto) is the mesh's
+# for the structured cube and Morton's for a randomly renumbered copy of
+# it, which gives the same first trial; bad options fail with exit 2, a bad
 # EDBENCH_GPU_ORDER makes fit --device gpu fail with a message naming it.
 #   tests/emu_bench_gpu.sh EDBENCH_EMU
 set -u
@@ -23,7 +25,8 @@ import csv, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
 layouts = {"morton-atomic", "morton-gather", "mesh-atomic", "mesh-gather", "morton-atomic-plain", "morton-atomic-batch", "morton-gather-batch",
            "morton-atomic-fused", "morton-atomic-batch-fused", "morton-atomic-pdl", "mesh-atomic-pdl",
-           "morton-atomic-batch-pdl", "mesh-atomic-batch-pdl", "mesh-atomic-fused-pdl", "mesh-atomic-batch-fused-pdl"}
+           "morton-atomic-batch-pdl", "mesh-atomic-batch-pdl", "mesh-atomic-fused-pdl", "mesh-atomic-batch-fused-pdl",
+           "auto-atomic-pdl"}
 assert len(rows) == 2 * len(layouts), "%d rows" % len(rows)
 for r in rows:
     tol = 1e-10 if r["precision"] == "double" else 1e-3
@@ -32,6 +35,52 @@ for r in rows:
     dm, dg = float(r["misfit_rel_diff"]), float(r["grad_rel_diff"])
     assert dm <= tol and dg <= tol, (r["precision"], r["layout"], dm, dg)
     print("%s %-27s misfit %.3e gradient %.3e" % (r["precision"], r["layout"], dm, dg))
+PY
+ok test $? -eq 0
+# the default numbering (auto) keeps the cube's structured one, and takes
+# Morton's for a copy whose vertices are numbered at random
+python3 - "$T/c" "$T/r" <<'PY'
+import os, random, shutil, sys
+src, dst = sys.argv[1], sys.argv[2]
+shutil.copytree(src, dst)
+lines = open(os.path.join(src, "mesh.node")).read().splitlines()
+nv = int(lines[0].split()[0])
+perm = list(range(1, nv + 1))
+random.Random(1).shuffle(perm)
+new = {old: perm[old - 1] for old in range(1, nv + 1)}
+rows = sorted((new[int(f[0])], f[1:]) for f in (ln.split() for ln in lines[1:1 + nv]))
+open(os.path.join(dst, "mesh.node"), "w").write(
+    "\n".join([lines[0]] + [" ".join([str(i)] + r) for i, r in rows]) + "\n")
+ele = open(os.path.join(src, "mesh.ele")).read().splitlines()
+out = [ele[0]]
+for ln in ele[1:]:
+    f = ln.split()
+    out.append(" ".join([f[0]] + [str(new[int(v)]) for v in f[1:5]] + f[5:]) if f else ln)
+open(os.path.join(dst, "mesh.ele"), "w").write("\n".join(out) + "\n")
+for name in os.listdir(os.path.join(src, "samples")):
+    out = []
+    for ln in open(os.path.join(src, "samples", name)).read().splitlines():
+        f = ln.split()
+        if len(f) >= 4 and not f[0].startswith("#"):
+            ln = " ".join([str(new[int(f[0])])] + f[1:])
+        out.append(ln)
+    open(os.path.join(dst, "samples", name), "w").write("\n".join(out) + "\n")
+PY
+ok test $? -eq 0
+"$ED" fit "$T/c" --method type2-inexact --device gpu --iters 1 -v -o "$T/fc" >"$T/log" 2>&1
+ok grep -q "GPU: vertex numbering of the mesh" "$T/log"
+"$ED" fit "$T/r" --method type2-inexact --device gpu --iters 1 -v -o "$T/fr" >"$T/log" 2>&1
+ok grep -q "GPU: vertex numbering Morton" "$T/log"
+grep -h "vertex numbering" "$T/log"
+# the relabelled copy is the same problem: the same first trial to 1e-6 (the
+# numbering changes the order of floating-point sums, which the unconverged
+# trial carries further; the CPU's fits of the two copies part as much,
+# 5.03429950e-4 against 5.03429885e-4)
+python3 - "$T/fc" "$T/fr" <<'PY'
+import csv, sys
+a, b = (float(list(csv.DictReader(open(p + "/iterations.csv")))[1]["obj_inexact"]) for p in sys.argv[1:])
+print("relabelled copy: first trial %.9e vs %.9e" % (a, b))
+sys.exit(0 if abs(a - b) <= 1e-6 * abs(a) else 1)
 PY
 ok test $? -eq 0
 "$ED" bench-gpu "$T/c" -o "$T/x.csv" --layouts morton-atomic,bogus >"$T/err" 2>&1

@@ -38,22 +38,28 @@ typedef struct ed_gpu ed_gpu;
  * The device stores the forward states as displacements from the rest
  * shape (float precision then does not depend on where the mesh lies);
  * every position that crosses this API is a position.
- * The device numbers vertices along a Morton curve of the rest shape and
- * tets by their lowest vertex (memory locality; gpu_solver.cu, renumber);
- * inputs and outputs stay in the mesh's numbering.
- * The environment variables EDBENCH_GPU_ORDER (morton|mesh: keep the
- * mesh's numbering), EDBENCH_GPU_SCATTER (atomic|gather) and
+ * The device numbers vertices either as the mesh does or along a Morton
+ * curve of the rest shape, with tets by their lowest vertex (memory
+ * locality; gpu_solver.cu, renumber); by default it keeps whichever makes
+ * each warp of tets gather fewer memory sectors. Inputs and outputs stay in
+ * the mesh's numbering.
+ * The environment variables EDBENCH_GPU_ORDER (auto|morton|mesh),
+ * EDBENCH_GPU_SCATTER (atomic|gather) and
  * EDBENCH_GPU_GRAPHS (0|1), EDBENCH_GPU_BATCH (0|1), EDBENCH_GPU_FUSED (0|1),
  * EDBENCH_GPU_PDL (0|1) preset the layout and ed_gpu_configure (default:
- * morton, atomic, graphs, no batch, not fused, PDL on); another value is an
+ * auto, atomic, graphs, no batch, not fused, PDL on); another value is an
  * error. */
 int ed_gpu_create(ed_gpu **g, const ed_system *sys, int use_float, ed_err *err);
-/* The same without the layout's environment: order_mesh = 1 keeps the
- * mesh's numbering on the device; atomics and graphs (configure to change).
+/* The same without the layout's environment: the vertex numbering `order`
+ * is one of the following; atomics and graphs (configure to change).
  * Both read EDBENCH_GPU_GRAPH_BLOCK (1 to 1024, default 16): the inner
  * iterations per CUDA graph. */
-int ed_gpu_create_ordered(ed_gpu **g, const ed_system *sys, int use_float, int order_mesh,
-                          ed_err *err);
+#define ED_GPU_ORDER_AUTO (-1) /* the one of the two below with fewer sectors per warp */
+#define ED_GPU_ORDER_MORTON 0
+#define ED_GPU_ORDER_MESH 1
+int ed_gpu_create_ordered(ed_gpu **g, const ed_system *sys, int use_float, int order, ed_err *err);
+/* The numbering that the device uses: ED_GPU_ORDER_MORTON or _MESH. */
+int ed_gpu_order_used(const ed_gpu *g);
 void ed_gpu_destroy(ed_gpu *g);
 
 /* Host <-> device states: x (accepted), xprev, lam; arrays of J host

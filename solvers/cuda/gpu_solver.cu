@@ -107,7 +107,8 @@ struct Base {
     // The device numbering (see renumber()): device vertex i is the mesh's
     // vertex v_old[i], device tet t is the mesh's tet t_old[t].
     std::vector<int> v_old, t_old;
-    std::vector<double> X; // rest positions in the device numbering (3 nv)
+    int order_used = ED_GPU_ORDER_MORTON; // ED_GPU_ORDER_MORTON or _MESH
+    std::vector<double> X;                // rest positions in the device numbering (3 nv)
     // A per-vertex 3-vector from the mesh's numbering to the device's, and back.
     template <class T> void to_device_order(const double *h, T *d) const
     {
@@ -568,21 +569,51 @@ static uint64_t spread3(uint64_t x)
 // numbering need not be local: in a Gmsh teddy, a warp of 32 consecutive
 // tets touches about 150 bytes of 32-byte sectors per tet to read its
 // positions (in float), against about 20 after renumbering. So vertices
-// are renumbered along a Morton (Z-order) curve of their rest positions,
-// and tets sorted by their lowest new vertex (ties in file order).
-// order_mesh keeps the file's numbering (for comparison). Results are the
-// same up to the order of floating-point sums.
-static void renumber(Base &c, const ed_mesh *m, int order_mesh, std::vector<int> &v_new)
+// can be renumbered along a Morton (Z-order) curve of their rest
+// positions, with tets sorted by their lowest new vertex (ties in file
+// order). Some numberings are better still: a structured mesher's (the
+// cube's, the skull's) touches fewer sectors than Morton's, whose curve
+// jumps between octants. ED_GPU_ORDER_AUTO therefore counts, for both
+// numberings, the distinct 32-byte sectors of a vertex vector that each
+// warp of 32 tets gathers (warp_sectors), and keeps the numbering with
+// fewer (ties: Morton). Results are the same up to the order of
+// floating-point sums.
+static double warp_sectors(const ed_mesh *m, const std::vector<int> &t_old,
+                           const std::vector<int> &v_new, int elem_bytes)
+{
+    const int nt = m->nt;
+    long total = 0;
+    std::vector<long> sec;
+    for (int w = 0; w < nt; w += 32) {
+        sec.clear();
+        for (int t = w; t < nt && t < w + 32; t++)
+            for (int a = 0; a < 4; a++) {
+                long b = (long)v_new[m->tet[4 * (size_t)t_old[t] + a]] * elem_bytes;
+                for (long q = b / 32; q <= (b + elem_bytes - 1) / 32; q++)
+                    sec.push_back(q);
+            }
+        std::sort(sec.begin(), sec.end());
+        total += std::unique(sec.begin(), sec.end()) - sec.begin();
+    }
+    return (double)total / nt;
+}
+
+static void renumber(Base &c, const ed_mesh *m, int order, int elem_bytes, std::vector<int> &v_new)
 {
     const int nv = m->nv, nt = m->nt;
     c.v_old.resize(nv);
     v_new.resize(nv);
     c.t_old.resize(nt);
     for (int v = 0; v < nv; v++)
-        c.v_old[v] = v;
+        c.v_old[v] = v_new[v] = v;
     for (int t = 0; t < nt; t++)
         c.t_old[t] = t;
-    if (!order_mesh) {
+    if (order == ED_GPU_ORDER_MESH) {
+        c.order_used = ED_GPU_ORDER_MESH;
+        return;
+    }
+    std::vector<int> mv_old(nv), mv_new(nv), mt_old(nt);
+    {
         double lo[3], hi[3];
         for (int i = 0; i < 3; i++)
             lo[i] = hi[i] = m->X[i];
@@ -599,22 +630,39 @@ static void renumber(Base &c, const ed_mesh *m, int order_mesh, std::vector<int>
                 k |= spread3((uint64_t)(f * 2097151.0)) << i;
             }
             key[v] = k;
+            mv_old[v] = v;
         }
-        std::stable_sort(c.v_old.begin(), c.v_old.end(),
+        std::stable_sort(mv_old.begin(), mv_old.end(),
                          [&](int a, int b) { return key[a] < key[b]; });
-    }
-    for (int v = 0; v < nv; v++)
-        v_new[c.v_old[v]] = v;
-    if (!order_mesh) {
+        for (int v = 0; v < nv; v++)
+            mv_new[mv_old[v]] = v;
         std::vector<int> low(nt);
         for (int t = 0; t < nt; t++) {
             const int *q = m->tet + 4 * (size_t)t;
-            low[t] =
-                std::min(std::min(v_new[q[0]], v_new[q[1]]), std::min(v_new[q[2]], v_new[q[3]]));
+            low[t] = std::min(std::min(mv_new[q[0]], mv_new[q[1]]),
+                              std::min(mv_new[q[2]], mv_new[q[3]]));
+            mt_old[t] = t;
         }
-        std::stable_sort(c.t_old.begin(), c.t_old.end(),
+        std::stable_sort(mt_old.begin(), mt_old.end(),
                          [&](int a, int b) { return low[a] < low[b]; });
     }
+    if (order == ED_GPU_ORDER_AUTO) {
+        double s_mesh = warp_sectors(m, c.t_old, v_new, elem_bytes);
+        double s_morton = warp_sectors(m, mt_old, mv_new, elem_bytes);
+        int keep_mesh = s_mesh < s_morton;
+        ed_log(2,
+               "GPU: vertex numbering %s (32-byte sectors per tet that a warp gathers: the "
+               "mesh's %.3f, Morton's %.3f)",
+               keep_mesh ? "of the mesh" : "Morton", s_mesh, s_morton);
+        if (keep_mesh) {
+            c.order_used = ED_GPU_ORDER_MESH;
+            return;
+        }
+    }
+    c.order_used = ED_GPU_ORDER_MORTON;
+    c.v_old.swap(mv_old);
+    v_new.swap(mv_new);
+    c.t_old.swap(mt_old);
 }
 
 // The block-reduced scatter's tables (DMesh in gpu_kernels.cuh): per
@@ -670,7 +718,7 @@ template <class T> static int block_slots(Ctx<T> &c, const std::vector<int4> &tv
     return 0;
 }
 
-template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_mesh, ed_err *err)
+template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order, ed_err *err)
 {
     const ed_mesh *m = sys->mesh;
     const ed_dataset *ds = sys->ds;
@@ -689,7 +737,7 @@ template <class T> static int create(Ctx<T> &c, const ed_system *sys, int order_
     }
     // mesh, in the device numbering
     std::vector<int> v_new; // the inverse of c.v_old, for the mesh's indices
-    renumber(c, m, order_mesh, v_new);
+    renumber(c, m, order, 3 * (int)sizeof(T), v_new);
     c.X.resize(n);
     c.to_device_order(m->X, c.X.data());
     const std::vector<int> &t_old = c.t_old;
@@ -1104,10 +1152,12 @@ extern "C" int ed_gpu_available(char *name, size_t n, double *peak_gbs, char *wh
 }
 #endif
 
-extern "C" int ed_gpu_create_ordered(ed_gpu **gp, const ed_system *sys, int use_float,
-                                     int order_mesh, ed_err *err)
+extern "C" int ed_gpu_create_ordered(ed_gpu **gp, const ed_system *sys, int use_float, int order,
+                                     ed_err *err)
 {
     *gp = nullptr;
+    if (order != ED_GPU_ORDER_AUTO && order != ED_GPU_ORDER_MORTON && order != ED_GPU_ORDER_MESH)
+        return ed_errf(err, "GPU: unknown vertex order %d", order);
     char why[256];
     if (!ed_gpu_available(NULL, 0, NULL, why, sizeof why))
         return ed_errf(err, "GPU solver: %s", why);
@@ -1138,11 +1188,11 @@ extern "C" int ed_gpu_create_ordered(ed_gpu **gp, const ed_system *sys, int use_
         Ctx<float> *c = new Ctx<float>();
         c->use_float = 1;
         g->b = c;
-        rc = create(*c, sys, order_mesh, err);
+        rc = create(*c, sys, order, err);
     } else {
         Ctx<double> *c = new Ctx<double>();
         g->b = c;
-        rc = create(*c, sys, order_mesh, err);
+        rc = create(*c, sys, order, err);
     }
     if (rc) {
         ed_gpu_destroy(g);
@@ -1169,8 +1219,11 @@ extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, e
 {
     *gp = nullptr;
     const char *ord = getenv("EDBENCH_GPU_ORDER"), *sc = getenv("EDBENCH_GPU_SCATTER");
-    if (ord && strcmp(ord, "mesh") && strcmp(ord, "morton"))
-        return ed_errf(err, "EDBENCH_GPU_ORDER: unknown value '%s' (mesh or morton)", ord);
+    if (ord && strcmp(ord, "mesh") && strcmp(ord, "morton") && strcmp(ord, "auto"))
+        return ed_errf(err, "EDBENCH_GPU_ORDER: unknown value '%s' (auto, mesh or morton)", ord);
+    int order = !ord || !strcmp(ord, "auto") ? ED_GPU_ORDER_AUTO
+                : !strcmp(ord, "mesh")       ? ED_GPU_ORDER_MESH
+                                             : ED_GPU_ORDER_MORTON;
     if (sc && strcmp(sc, "atomic") && strcmp(sc, "gather"))
         return ed_errf(err, "EDBENCH_GPU_SCATTER: unknown value '%s' (atomic or gather)", sc);
     int graphs, batch, fused, pdl;
@@ -1180,7 +1233,7 @@ extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, e
         (pdl = env_switch("EDBENCH_GPU_PDL", 1, err)) < 0)
         return -1;
     ed_gpu *g = nullptr;
-    if (ed_gpu_create_ordered(&g, sys, use_float, ord && !strcmp(ord, "mesh"), err))
+    if (ed_gpu_create_ordered(&g, sys, use_float, order, err))
         return -1;
     if (ed_gpu_configure(g, sc && !strcmp(sc, "gather"), graphs, batch, fused, pdl, err)) {
         ed_gpu_destroy(g);
@@ -1188,6 +1241,11 @@ extern "C" int ed_gpu_create(ed_gpu **gp, const ed_system *sys, int use_float, e
     }
     *gp = g;
     return 0;
+}
+
+extern "C" int ed_gpu_order_used(const ed_gpu *g)
+{
+    return g->b->order_used;
 }
 
 extern "C" void ed_gpu_destroy(ed_gpu *g)

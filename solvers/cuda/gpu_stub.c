@@ -27,11 +27,16 @@ int ed_gpu_create(ed_gpu **g, const ed_system *sys, int use_float, ed_err *err)
     return ed_errf(err, "GPU solver unavailable: %s", ED_NO_CUDA);
 }
 
-int ed_gpu_create_ordered(ed_gpu **g, const ed_system *sys, int use_float, int order_mesh,
-                          ed_err *err)
+int ed_gpu_create_ordered(ed_gpu **g, const ed_system *sys, int use_float, int order, ed_err *err)
 {
-    (void)order_mesh;
+    (void)order;
     return ed_gpu_create(g, sys, use_float, err);
+}
+
+int ed_gpu_order_used(const ed_gpu *g)
+{
+    (void)g;
+    return ED_GPU_ORDER_MORTON;
 }
 
 void ed_gpu_destroy(ed_gpu *g)
