@@ -191,6 +191,12 @@ if(EDBENCH_GPU_EMULATION AND NOT EDBENCH_SANITIZE)
   add_test(NAME test_gpu_emu COMMAND test_gpu_emu)
   set_tests_properties(test_gpu_emu PROPERTIES LABELS emu
     ENVIRONMENT "OMP_NUM_THREADS=2;OMP_WAIT_POLICY=PASSIVE;OPENBLAS_NUM_THREADS=1")
+  # the test's cube keeps its own numbering by default (auto); the same
+  # checks on the Morton numbering, where the device's vertex order differs
+  # from the mesh's
+  add_test(NAME test_gpu_emu_morton COMMAND test_gpu_emu)
+  set_tests_properties(test_gpu_emu_morton PROPERTIES LABELS emu
+    ENVIRONMENT "EDBENCH_GPU_ORDER=morton;OMP_NUM_THREADS=2;OMP_WAIT_POLICY=PASSIVE;OPENBLAS_NUM_THREADS=1")
   add_test(NAME emu_fit_gpu COMMAND bash ${CMAKE_SOURCE_DIR}/tests/emu_fit_gpu.sh $<TARGET_FILE:edbench> $<TARGET_FILE:edbench_emu>)
   set_tests_properties(emu_fit_gpu PROPERTIES LABELS emu
     ENVIRONMENT "OMP_NUM_THREADS=2;OMP_WAIT_POLICY=PASSIVE;OPENBLAS_NUM_THREADS=1")

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One call on the GPU machine (through the bundle, scripts/device_bundle.sh),
 # for the GPU issue's table. Steps, in the order of $LAYOUT_STEPS (default
-# "test teddy agree exact skull fits ncu"; a call cut short by its time limit
+# "test teddy agree exact moved skull fits ncu"; a call cut short by its time limit
 # still returns what the steps before wrote):
 #   test   test_gpu (the CUDA solvers against the CPU on the small cube);
 #   NAME   edbench bench-gpu per memory layout on problem NAME (teddy, cube,
@@ -124,7 +124,7 @@ step_ncu() {
     done
 }
 
-for s in ${LAYOUT_STEPS:-test teddy agree exact skull fits ncu}; do
+for s in ${LAYOUT_STEPS:-test teddy agree exact moved skull fits ncu}; do
     case $s in
     test | agree | exact | moved | fits | ncu) "step_$s" ;;
     teddy | cube | skull) step_problem "$s" ;;

@@ -36,8 +36,9 @@ typedef struct ed_gpu ed_gpu;
  * dot products are always accumulated in double (see gpu_solver.cu for the
  * float-mode safeguards). All states start at the rest shape, lam at 0.
  * The device stores the forward states as displacements from the rest
- * shape (float precision then does not depend on where the mesh lies);
- * every position that crosses this API is a position.
+ * shape (so that their float rounding does not grow with the distance of
+ * the mesh from the origin); x and xprev cross this API as positions, lam
+ * as it is.
  * The device numbers vertices either as the mesh does or along a Morton
  * curve of the rest shape, with tets by their lowest vertex (memory
  * locality; gpu_solver.cu, renumber); by default it keeps whichever makes

@@ -20,7 +20,7 @@
 //   - states, D^-1, gradients and Hessian products are float and use the
 //     ed_k_*_f kernels;
 //   - the forward energy that the safeguard monitors is evaluated per tet
-//     in double from the float positions (tet_energy_double), so the
+//     in double from the float displacements (tet_energy_double), so the
 //     safeguard means what it means on the CPU;
 //   - the adjoint's quadratic is Q = -r.lam + 1/2 sum_t lam_t.(H_t lam_t),
 //     the per-tet products of float results summed in double; a rise
@@ -32,10 +32,12 @@
 // States. The forward's states (x, x_prev, the trial and the pools' copies)
 // are displacements u = x - X on the device, in both precisions; the host
 // sees positions (states_io converts in double). In float this is what
-// makes the result independent of where the mesh lies: a float position is
-// rounded to FLT_EPSILON |x|, so an edge vector, and F, carry an error
-// FLT_EPSILON |x| / h that a translation of the mesh alone makes as large
-// as one likes, while a displacement's error is FLT_EPSILON |u|. Springs
+// keeps the states' rounding independent of where the mesh lies: a float
+// position is rounded to FLT_EPSILON |x|, so an edge vector, and F, carry
+// an error FLT_EPSILON |x| / h that a translation of the mesh alone makes
+// as large as one likes, while a displacement's error is FLT_EPSILON |u|.
+// (The safeguard's tolerance, ED_CHEB_RISE_TOL |E|, still moves with the
+// mesh, through -f_ext.X in E, as on the CPU.) Springs
 // and markers are stored as offsets from their vertex's rest position, and
 // the energy's constant -f_ext.X is added per sample (k_vec), so energies,
 // misfits and residuals are the CPU's. The adjoint's lam is not a position
@@ -568,7 +570,7 @@ static uint64_t spread3(uint64_t x)
 // warp touches depend on how close neighbours are in memory. A mesher's
 // numbering need not be local: in a Gmsh teddy, a warp of 32 consecutive
 // tets touches about 150 bytes of 32-byte sectors per tet to read its
-// positions (in float), against about 20 after renumbering. So vertices
+// vertex vectors (in float), against about 20 after renumbering. So vertices
 // can be renumbered along a Morton (Z-order) curve of their rest
 // positions, with tets sorted by their lowest new vertex (ties in file
 // order). Some numberings are better still: a structured mesher's (the
