@@ -39,33 +39,7 @@ PY
 ok test $? -eq 0
 # the default numbering (auto) keeps the cube's structured one, and takes
 # Morton's for a copy whose vertices are numbered at random
-python3 - "$T/c" "$T/r" <<'PY'
-import os, random, shutil, sys
-src, dst = sys.argv[1], sys.argv[2]
-shutil.copytree(src, dst)
-lines = open(os.path.join(src, "mesh.node")).read().splitlines()
-nv = int(lines[0].split()[0])
-perm = list(range(1, nv + 1))
-random.Random(1).shuffle(perm)
-new = {old: perm[old - 1] for old in range(1, nv + 1)}
-rows = sorted((new[int(f[0])], f[1:]) for f in (ln.split() for ln in lines[1:1 + nv]))
-open(os.path.join(dst, "mesh.node"), "w").write(
-    "\n".join([lines[0]] + [" ".join([str(i)] + r) for i, r in rows]) + "\n")
-ele = open(os.path.join(src, "mesh.ele")).read().splitlines()
-out = [ele[0]]
-for ln in ele[1:]:
-    f = ln.split()
-    out.append(" ".join([f[0]] + [str(new[int(v)]) for v in f[1:5]] + f[5:]) if f else ln)
-open(os.path.join(dst, "mesh.ele"), "w").write("\n".join(out) + "\n")
-for name in os.listdir(os.path.join(src, "samples")):
-    out = []
-    for ln in open(os.path.join(src, "samples", name)).read().splitlines():
-        f = ln.split()
-        if len(f) >= 4 and not f[0].startswith("#"):
-            ln = " ".join([str(new[int(f[0])])] + f[1:])
-        out.append(ln)
-    open(os.path.join(dst, "samples", name), "w").write("\n".join(out) + "\n")
-PY
+python3 "$(dirname "$0")/dataset_rewrite.py" "$T/c" "$T/r" relabel 1
 ok test $? -eq 0
 "$ED" fit "$T/c" --method type2-inexact --device gpu --iters 1 -v -o "$T/fc" >"$T/log" 2>&1
 ok grep -q "GPU: vertex numbering of the mesh" "$T/log"

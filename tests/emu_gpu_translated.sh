@@ -21,30 +21,7 @@ ok() { if "$@"; then pass=$((pass + 1)); else fail=$((fail + 1)); echo "FAILED: 
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
 "${CPU[@]}" generate cube --res 4 -o "$T/c" -q || exit 1
-python3 - "$T/c" "$T/m" "$D" <<'PY'
-import os, shutil, sys
-src, dst, d = sys.argv[1], sys.argv[2], float(sys.argv[3])
-shutil.copytree(src, dst)
-def moved(fields, first):
-    # fields[first:first + 3] are a position
-    return fields[:first] + ["%.17g" % (float(v) + d) for v in fields[first:first + 3]] + fields[first + 3:]
-lines = open(os.path.join(src, "mesh.node")).read().splitlines()
-out = [lines[0]]
-for ln in lines[1:]:
-    f = ln.split()
-    out.append(" ".join(moved(f, 1)) if f and not f[0].startswith("#") else ln)
-open(os.path.join(dst, "mesh.node"), "w").write("\n".join(out) + "\n")
-for name in os.listdir(os.path.join(src, "samples")):
-    section, out = None, []
-    for ln in open(os.path.join(src, "samples", name)).read().splitlines():
-        f = ln.split()
-        if f and f[0] in ("forces", "springs", "markers"):
-            section = f[0]
-        elif f and not f[0].startswith("#") and section in ("springs", "markers"):
-            ln = " ".join(moved(f, 1))  # vertex, anchor / marker position[, stiffness]
-        out.append(ln)
-    open(os.path.join(dst, "samples", name), "w").write("\n".join(out) + "\n")
-PY
+python3 "$(dirname "$0")/dataset_rewrite.py" "$T/c" "$T/m" move "$D"
 ok test $? -eq 0
 # the moved copy is the same problem: the CPU's initial objective is unchanged
 "${CPU[@]}" fit "$T/c" --method type2-inexact --iters 1 -o "$T/c0" -q

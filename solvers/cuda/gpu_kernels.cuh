@@ -804,6 +804,13 @@ __global__ void __launch_bounds__(TPB_T, tet_min_blocks<T, true>())
         decide_if_last(dec, ctl, j0, J - j0 < SJ ? J - j0 : SJ);
 }
 
+// Entry e (0..5) of a packed symmetric 3x3 block (D00 D01 D02 D11 D12 D22)
+// in the row-major 3x3 block: 0, 1, 2, 4, 5, 8.
+__device__ __forceinline__ int packed_sym3(int e)
+{
+    return e < 3 ? e : e == 3 ? 4 : e == 4 ? 5 : 8;
+}
+
 // Block-Jacobi diagonal (ed_jacobi_blocks): per tet the 4 diagonal 3x3
 // blocks of its Hessian (not projected) summed into D, springs adding stiff
 // to the diagonal. D holds the upper triangle of each vertex's block,
@@ -830,10 +837,9 @@ __global__ void __launch_bounds__(TPB_T)
         load_tet(m, t, vv, Bm, cc, &vol);
         gather12(x, vv, xs);
         kern_diag_blocks(cc, Bm, vol, xs, Dl);
-        const int up[6] = {0, 1, 2, 4, 5, 8};
         for (int a = 0; a < 4; a++)
             for (int e = 0; e < 6; e++)
-                atomicAdd(&Dj[6 * (size_t)vv[a] + e], Dl[9 * a + up[e]]);
+                atomicAdd(&Dj[6 * (size_t)vv[a] + e], Dl[9 * a + packed_sym3(e)]);
     } else {
         int s = sp.off[j] + (blockIdx.x - nbt) * blockDim.x + threadIdx.x;
         if (s >= sp.off[j + 1])
@@ -885,10 +891,9 @@ __global__ void __launch_bounds__(TPB) k_invert(SampleCtl *ctl, T *D, int nv, in
     if (v >= nv)
         return;
     T *B = D + ((size_t)j * nv + v) * 6;
-    const int up[6] = {0, 1, 2, 4, 5, 8};
     double A[9], save[9];
     for (int e = 0; e < 6; e++)
-        A[up[e]] = (double)B[e];
+        A[packed_sym3(e)] = (double)B[e];
     A[3] = A[1]; /* the lower triangle, which invert_spd3 does not read */
     A[6] = A[2];
     A[7] = A[5];
@@ -904,7 +909,7 @@ __global__ void __launch_bounds__(TPB) k_invert(SampleCtl *ctl, T *D, int nv, in
         }
     }
     for (int e = 0; e < 6; e++)
-        B[e] = (T)A[up[e]];
+        B[e] = (T)A[packed_sym3(e)];
 }
 
 // ---- helpers over all samples (no `done` test) --------------------------------

@@ -378,6 +378,13 @@ static int tet_pass(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, Deci
                     (const T *)c.contrib, g, nv, c.nrun, dec);
 }
 
+// The per-sample constant that k_vec adds with the linear term -b.x: the
+// forward's -f_ext.X (its states are displacements), none for the adjoint.
+template <class T> static const double *linear_constant(const Ctx<T> &c, const T *b)
+{
+    return b == c.fext ? c.fX : nullptr;
+}
+
 // One inner iteration for all samples (mode 0 forward, 1 adjoint): the
 // step (k_vec), the tet pass, with a tolerance |g|^2 (k_res2), and the
 // per-sample decision: its own launch, or with c.fused_decide
@@ -389,11 +396,11 @@ template <class T> static int iteration(Ctx<T> &c, int mode, ed_err *err)
     VRef<T> xc = vslot(c.P3, 3, S_XC), xp = vslot(c.P3, 3, S_XP), xn = vslot(c.P3, 3, S_XN);
     VRef<T> gcur = vslot(c.P2, 2, S_GC), gnew = vslot(c.P2, 2, S_GN);
     const T *b = mode == 0 ? c.fext : c.r;
-    const double *bX = mode == 0 ? c.fX : nullptr;
     const Decide none = {nullptr, nullptr, nullptr},
                  dec = c.fused_decide ? Decide{c.prm, c.acc, c.dcnt} : none;
     if (launch(c, k_vec<T, true>, dim3(nblk(nv, TPB), J), TPB, (double)J * nv * Tr::vec(true, true),
-               err, c.ctl, xc, xp, gcur, (const T *)c.Dinv, xn, gnew, b, bX, nv) ||
+               err, c.ctl, xc, xp, gcur, (const T *)c.Dinv, xn, gnew, b, linear_constant(c, b),
+               nv) ||
         tet_pass(c, mode, vfixed(c.xa, 1, 0), xn, gnew, c.tol > 0 ? none : dec, err))
         return -1;
     if (c.tol > 0 && launch_n(c, 2, k_res2<T>, dim3(nblk(nv, TPB), J), TPB,
@@ -514,7 +521,7 @@ static int evaluate(Ctx<T> &c, int hvp, VRef<T> xfix, VRef<T> x, VRef<T> g, cons
     VRef<T> unused = vfixed(c.P3, 3, 0);
     if (launch(c, k_vec<T, false>, dim3(nblk(nv, TPB), J), TPB,
                (double)J * nv * Tr::vec(false, b != nullptr), err, c.ctl, unused, unused, unused,
-               (const T *)c.Dinv, x, g, b, (const double *)(b == c.fext ? c.fX : nullptr), nv))
+               (const T *)c.Dinv, x, g, b, linear_constant(c, b), nv))
         return -1;
     return tet_pass(c, hvp, xfix, x, g, Decide{nullptr, nullptr, nullptr}, err);
 }
