@@ -244,8 +244,10 @@ int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method
     json_object_set_new(op, "ls_refresh", json_boolean(ed_fit_ls_refresh(o)));
     json_object_set_new(op, "cap_regrow", json_boolean(ed_fit_cap_regrow(o)));
     json_object_set_new(op, "precond", json_string(ed_precond_name(o->precond)));
-    if (o->precond == ED_PRECOND_GN_DIAG)
+    if (o->precond == ED_PRECOND_GN_DIAG) {
         json_object_set_new(op, "precond_probes", json_integer(o->precond_probes));
+        json_object_set_new(op, "precond_refresh", json_integer(o->precond_refresh));
+    }
     json_object_set_new(op, "gamma", o->gamma_auto ? json_string("auto") : json_real(o->gamma));
     json_object_set_new(op, "armijo", json_real(o->armijo));
     json_object_set_new(op, "beta", json_real(o->beta));
@@ -331,6 +333,7 @@ int ed_run_write_summary(const char *dir, const char *method, const ed_fit_resul
     json_object_set_new(root, "lbfgs_gradients_skipped", json_integer(r->lbfgs_gradients_skipped));
     json_object_set_new(root, "lbfgs_stale_checks", json_integer(r->lbfgs_stale_checks));
     json_object_set_new(root, "lbfgs_stale_searches", json_integer(r->lbfgs_stale_searches));
+    json_object_set_new(root, "precond_refreshes", json_integer(r->precond_refreshes));
     json_object_set_new(root, "nan_events", json_integer(r->nan_events));
     json_object_set_new(root, "A_final", json_integer(r->A_final));
     json_object_set_new(root, "B_final", json_integer(r->B_final));

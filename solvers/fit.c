@@ -296,6 +296,10 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
     if (o->precond != ED_PRECOND_NONE && o->update == ED_UPD_SQP)
         return ed_errf(err, "fit: --precond %s applies to gradient descent and L-BFGS (not sqp)",
                        ed_precond_name(o->precond));
+    if (o->precond_refresh > 0 && (o->precond != ED_PRECOND_GN_DIAG || o->update != ED_UPD_LBFGS))
+        return ed_errf(err, "fit: --precond-refresh applies to --precond gn-diag with --lbfgs");
+    if (o->precond_refresh < 0)
+        return ed_errf(err, "fit: --precond-refresh must be >= 0 (got %d)", o->precond_refresh);
     if (o->threads > 0)
         omp_set_num_threads(o->threads);
     R.g = calloc((size_t)nt, sizeof(double));

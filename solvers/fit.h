@@ -31,21 +31,23 @@ typedef struct {
     double step_growth; /* next iteration starts from step * growth */
     double step0;       /* 0: auto (largest first change 10% of k) */
     int max_backtracks;
-    int ls_refresh;     /* inexact gradient descent: when a step of 0 also fails eq. 12
-                           after 3 failed trials, take that forward at k as the new
-                           state (the objective refresh of fit_gd.c) */
-    int cap_regrow;     /* inexact gradient descent: each watchdog pass doubles the step
-                           cap that a long-range backtrack left (fit_gd.c) */
-    int precond;        /* ED_PRECOND_NONE (Algorithm 1's g) or ED_PRECOND_GN_DIAG:
-                           gradient descent along M^-1 g, L-BFGS in variables scaled
-                           by diag(M)^-1/2 (gn_precond.h); not sqp */
-    int precond_probes; /* gn-diag: marker coordinates per sample up to which diag(J^T J)
-                           is exact; above, this many Rademacher probes */
-    int grad_check;     /* inexact methods: at each watchdog check, also the exact
-                           gradient, and the inexact one's relative error (grad_err) */
-    int iters;          /* outer iteration budget */
-    double time_limit;  /* seconds, 0: none */
-    double target;      /* stop when the exact objective is <= target (0: off) */
+    int ls_refresh;      /* inexact gradient descent: when a step of 0 also fails eq. 12
+                            after 3 failed trials, take that forward at k as the new
+                            state (the objective refresh of fit_gd.c) */
+    int cap_regrow;      /* inexact gradient descent: each watchdog pass doubles the step
+                            cap that a long-range backtrack left (fit_gd.c) */
+    int precond;         /* ED_PRECOND_NONE (Algorithm 1's g) or ED_PRECOND_GN_DIAG:
+                            gradient descent along M^-1 g, L-BFGS in variables scaled
+                            by diag(M)^-1/2 (gn_precond.h); not sqp */
+    int precond_probes;  /* gn-diag: marker coordinates per sample up to which diag(J^T J)
+                            is exact; above, this many Rademacher probes */
+    int precond_refresh; /* gn-diag with L-BFGS: every this many iterations, diag(M) again
+                            at the current k and a restart in the new variables (0: never) */
+    int grad_check;      /* inexact methods: at each watchdog check, also the exact
+                            gradient, and the inexact one's relative error (grad_err) */
+    int iters;           /* outer iteration budget */
+    double time_limit;   /* seconds, 0: none */
+    double target;       /* stop when the exact objective is <= target (0: off) */
     int threads;
     double newton_tol;   /* exact Newton, also the watchdog's exact solve */
     double cheb_tol;     /* exact Chebyshev forward/adjoint tolerance */
@@ -125,6 +127,7 @@ typedef struct {
     long lbfgs_gradients_skipped; /* ... of which rejected without a gradient */
     int lbfgs_stale_checks;       /* step-0 trials of the stale-objective check */
     int lbfgs_stale_searches;     /* ... that ended their line search */
+    int precond_refreshes;        /* diag(M) computed again (precond_refresh) */
     int A_final, B_final;
     double gamma;
     double rho, alpha_jacobi;

@@ -87,6 +87,33 @@ for m in type1-exact type2-inexact; do
     ok check_run "$T/gn-$m-lbfgs" 20
     ok grep -q "precond: Gauss-Newton diagonal" "$T/gn-$m-lbfgs.log"
 done
+# --precond-refresh N: every N iterations L-BFGS computes diag(M) again at its
+# k and restarts in the new variables, which is what a fit started from that
+# k does. With an exact method (states to Newton's tolerance) 10 iterations
+# with a refresh at 5 end at the k of 5 iterations continued by 5 from their
+# k.txt, while 10 without the refresh end elsewhere.
+GNX="--method type1-exact --lbfgs --precond gn-diag --precond-probes 294"
+"$ED" fit "$T/c4" $GNX --precond-refresh 5 --iters 10 -o "$T/gnr" 2>"$T/gnr.log"
+ok test $? -eq 0
+"$ED" fit "$T/c4" $GNX --iters 5 -o "$T/gnr-a" -q &&
+    "$ED" fit "$T/c4" $GNX --iters 5 --k "$T/gnr-a/k.txt" -o "$T/gnr-b" -q &&
+    "$ED" fit "$T/c4" $GNX --iters 10 -o "$T/gnr-none" -q
+ok test $? -eq 0
+ok test "$(grep -c "precond: Gauss-Newton diagonal" "$T/gnr.log")" -eq 2
+ok python3 - "$T/gnr" "$T/gnr-b" "$T/gnr-none" <<'PY'
+import csv, json, math, sys
+def k(run): return [float(l) for l in open(run + "/k.txt") if l.strip() and not l.startswith("#")]
+def rel(a, b): return math.sqrt(sum((x - y) ** 2 for x, y in zip(a, b))) / math.sqrt(sum(y * y for y in b))
+def rows(run): return list(csv.DictReader(open(run + "/iterations.csv")))
+r, b, none = sys.argv[1:]
+ev = [x["iter"] for x in rows(r) if "precond-refresh" in x["event"]]
+obj = max(abs(float(x["obj_exact"]) / float(y["obj_exact"]) - 1) for x, y in zip(rows(r)[6:], rows(b)[1:]))
+print("refresh at", ev, "| k vs the continued run", rel(k(r), k(b)), "objectives", obj,
+      "| k without the refresh", rel(k(none), k(b)))
+sys.exit(not (ev == ["5"] and json.load(open(r + "/summary.json"))["precond_refreshes"] == 1
+              and json.load(open(r + "/meta.json"))["options"]["precond_refresh"] == 5
+              and rel(k(r), k(b)) < 1e-7 and obj < 1e-8 and rel(k(none), k(b)) > 1e-4))
+PY
 "$ED" compare "$T/gn1" "$T/gn-type2-inexact" "$T/gn-type2-inexact-lbfgs" >"$T/gn.cmp"
 ok grep -q "type2-inexact+gn-diag " "$T/gn.cmp"
 ok grep -q "type2-inexact+lbfgs+gn-diag " "$T/gn.cmp"
@@ -642,6 +669,8 @@ ok refuse --method type1-exact --precond jacobi
 ok refuse --method sqp-ipopt --precond gn-diag
 ok refuse --method type1-exact --precond-probes 10
 ok refuse --method type1-exact --precond gn-diag --precond-probes 0
+ok refuse --method type1-exact --precond gn-diag --precond-refresh 5
+ok refuse --method type1-exact --lbfgs --precond-refresh 5
 ok refuse --method type1-exact --with-effect mooney=2
 ok refuse --method type1-exact --iters 2 -o --iters
 ok test ! -e ./--iters

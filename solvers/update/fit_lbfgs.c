@@ -22,6 +22,7 @@ typedef struct {
     int watchdog_failed;
     int budget_done;
     int tau3_changed;
+    int refresh_due; /* --precond-refresh: diag(M) again at this iteration's k */
     double floor_k;
     /* trial points may move k by at most max_dk_frac max|k| of the
      * accepted point (0: no cap), see step_too_long */
@@ -378,11 +379,17 @@ static int progress(void *inst, const lbfgsfloatval_t *u, const lbfgsfloatval_t 
     double obj_exact = o->exact ? fx : NAN;
     if (!o->exact && c->it - c->it_wd >= o->P)
         obj_exact = watchdog_check(c, event, sizeof event);
+    c->refresh_due = c->w && o->precond_refresh > 0 && c->it % o->precond_refresh == 0 &&
+                     !c->watchdog_failed && c->it < o->iters;
+    if (c->refresh_due) {
+        size_t l = strlen(event);
+        snprintf(event + l, sizeof event - l, "%sprecond-refresh", l ? ";" : "");
+    }
     /* step: libLBFGS's, along its direction in u */
     int stop = fit_emit_row(R, c->it, fx, obj_exact, R->g, step, step, ls > 0 ? ls - 1 : 0, event);
     fs->fwd_s = fs->adj_s = 0; /* per-iteration times, as under gradient descent */
     R->res->iters = c->it;
-    if (stop || c->watchdog_failed || c->tau3_changed)
+    if (stop || c->watchdog_failed || c->tau3_changed || c->refresh_due)
         return 1;
     if (c->it >= o->iters || fit_budget_done(R, obj_exact)) {
         c->budget_done = 1;
@@ -436,8 +443,9 @@ double ed_fit_lbfgs_max_dk(const ed_fit_opts *o)
     return inexact_chebyshev(o) ? LBFGS_STEP_FRAC : 0;
 }
 
-/* --precond gn-diag under L-BFGS: the variables' scale w from diag(M) at k0
- * (the tau3 of the start; a later tau3 step keeps w). */
+/* --precond gn-diag under L-BFGS: the variables' scale w from diag(M) at
+ * R->k, from the states in fs: k0 at the start, the current k at each
+ * --precond-refresh (the tau3 of the start; a later tau3 step keeps w). */
 static int precond_weights(lbfgs_ctx *c)
 {
     ed_fit_run *R = c->R;
@@ -445,7 +453,8 @@ static int precond_weights(lbfgs_ctx *c)
     const ed_dataset *ds = fs->sys->ds;
     int nt = fs->nt;
     double *jtj = calloc((size_t)nt, sizeof(double));
-    c->w = malloc(sizeof(double) * (size_t)nt);
+    if (!c->w)
+        c->w = malloc(sizeof(double) * (size_t)nt);
     if (!jtj || !c->w) {
         free(jtj);
         return ed_errf(R->err, "out of memory");
@@ -540,7 +549,19 @@ int fit_lbfgs(ed_fit_run *R)
         fs_checkpoint_restore(&c.acc, fs);
         if (c.budget_done || R->stop_requested)
             break;
-        if (c.tau3_changed && !c.watchdog_failed) {
+        int refresh = c.refresh_due && !c.watchdog_failed;
+        c.refresh_due = 0;
+        if (refresh) {
+            /* diag(M) at the accepted point, whose states fs now holds: the
+             * restart takes its first step in the new variables, as a fit
+             * started from this k (--k) would */
+            if (precond_weights(&c)) {
+                rc = -1;
+                break;
+            }
+            R->res->precond_refreshes++;
+        }
+        if ((c.tau3_changed || refresh) && !c.watchdog_failed) {
             /* the checkpoint's objective uses the new tau3 through fit_reg */
             stalls = 0;
             continue;
