@@ -297,7 +297,8 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
         return ed_errf(err, "fit: --precond %s applies to gradient descent and L-BFGS (not sqp)",
                        ed_precond_name(o->precond));
     if (o->precond_refresh > 0 && (o->precond != ED_PRECOND_GN_DIAG || o->update != ED_UPD_LBFGS))
-        return ed_errf(err, "fit: --precond-refresh applies to --precond gn-diag with --lbfgs");
+        return ed_errf(err,
+                       "fit: --precond-refresh applies to --precond gn-diag with --lbfgs only");
     if (o->precond_refresh < 0)
         return ed_errf(err, "fit: --precond-refresh must be >= 0 (got %d)", o->precond_refresh);
     if (o->threads > 0)

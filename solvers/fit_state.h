@@ -69,7 +69,8 @@ int fs_exact_objective_grad(ed_fit_state *fs, const double *k, double *C, double
                             double *grad, ed_err *err);
 
 /* diag(J^T J) of the misfit over all samples (and ranks) at the accepted
- * states, which must be exact at k (gn_precond.h). */
+ * states, exact at k at the start of a fit; at an inexact method's
+ * --precond-refresh its own (gn_precond.h). */
 int fs_gn_jtj_diag(ed_fit_state *fs, const double *k, int probes, double *jtj, int *exact,
                    ed_err *err);
 

@@ -12,8 +12,10 @@
  * M is sparse and symmetric positive definite, so p is a descent direction
  * (g.p > 0); it is solved by Jacobi-preconditioned conjugate gradients.
  *
- * diag(J^T J) at k comes once, at the start of a fit, from exact adjoint
- * solves at each sample's exact state: J^T z = -E_kx^T H^-1 S^T z. With
+ * diag(J^T J) at k comes at the start of a fit (and, under L-BFGS with
+ * --precond-refresh, again every N iterations at the accepted states,
+ * which an inexact method has not converged), from exact adjoint solves
+ * at each sample's state: J^T z = -E_kx^T H^-1 S^T z. With
  * unit vectors z (one per marker coordinate) it is exact; with more marker
  * coordinates than the probe budget, Rademacher z give Hutchinson's unbiased
  * estimate, mean over probes of (J^T z)^2, seeded and independent of the

@@ -88,10 +88,11 @@ for m in type1-exact type2-inexact; do
     ok grep -q "precond: Gauss-Newton diagonal" "$T/gn-$m-lbfgs.log"
 done
 # --precond-refresh N: every N iterations L-BFGS computes diag(M) again at its
-# k and restarts in the new variables, which is what a fit started from that
-# k does. With an exact method (states to Newton's tolerance) 10 iterations
-# with a refresh at 5 end at the k of 5 iterations continued by 5 from their
-# k.txt, while 10 without the refresh end elsewhere.
+# k and restarts in the new variables. For an exact method (states to
+# Newton's tolerance) with no restart before it, that is what a fit started
+# from that k does: 10 iterations with a refresh at 5 end at the k of 5
+# iterations continued by 5 from their k.txt, while 10 without the refresh
+# end elsewhere; the second diagonal is not the first.
 GNX="--method type1-exact --lbfgs --precond gn-diag --precond-probes 294"
 "$ED" fit "$T/c4" $GNX --precond-refresh 5 --iters 10 -o "$T/gnr" 2>"$T/gnr.log"
 ok test $? -eq 0
@@ -100,6 +101,7 @@ ok test $? -eq 0
     "$ED" fit "$T/c4" $GNX --iters 10 -o "$T/gnr-none" -q
 ok test $? -eq 0
 ok test "$(grep -c "precond: Gauss-Newton diagonal" "$T/gnr.log")" -eq 2
+ok test "$(grep -o "diag(J^T J) in .*" "$T/gnr.log" | sort -u | wc -l)" -eq 2
 ok python3 - "$T/gnr" "$T/gnr-b" "$T/gnr-none" <<'PY'
 import csv, json, math, sys
 def k(run): return [float(l) for l in open(run + "/k.txt") if l.strip() and not l.startswith("#")]
@@ -671,6 +673,7 @@ ok refuse --method type1-exact --precond-probes 10
 ok refuse --method type1-exact --precond gn-diag --precond-probes 0
 ok refuse --method type1-exact --precond gn-diag --precond-refresh 5
 ok refuse --method type1-exact --lbfgs --precond-refresh 5
+ok refuse --method type1-exact --lbfgs --precond gn-diag --precond-refresh -1
 ok refuse --method type1-exact --with-effect mooney=2
 ok refuse --method type1-exact --iters 2 -o --iters
 ok test ! -e ./--iters

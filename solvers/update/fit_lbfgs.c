@@ -29,9 +29,9 @@ typedef struct {
     double max_dk_frac;
     /* libLBFGS works on u = k / (scale w) (see lbfgs_scale); kbuf holds k */
     double scale;
-    /* --precond gn-diag: w_t = sqrt(max diag(M) / diag(M)_t) at k0
-     * (gn_precond.h), L-BFGS's diagonal preconditioning as a change of
-     * variables; NULL: w = 1 */
+    /* --precond gn-diag: w_t = sqrt(max diag(M) / diag(M)_t) at k0, or at
+     * the last --precond-refresh (gn_precond.h), L-BFGS's diagonal
+     * preconditioning as a change of variables; NULL: w = 1 */
     double *w;
     double *kbuf;
     /* the point that libLBFGS's line search starts from (see
@@ -379,23 +379,19 @@ static int progress(void *inst, const lbfgsfloatval_t *u, const lbfgsfloatval_t 
     double obj_exact = o->exact ? fx : NAN;
     if (!o->exact && c->it - c->it_wd >= o->P)
         obj_exact = watchdog_check(c, event, sizeof event);
-    c->refresh_due = c->w && o->precond_refresh > 0 && c->it % o->precond_refresh == 0 &&
-                     !c->watchdog_failed && c->it < o->iters;
-    if (c->refresh_due) {
-        size_t l = strlen(event);
-        snprintf(event + l, sizeof event - l, "%sprecond-refresh", l ? ";" : "");
-    }
     /* step: libLBFGS's, along its direction in u */
     int stop = fit_emit_row(R, c->it, fx, obj_exact, R->g, step, step, ls > 0 ? ls - 1 : 0, event);
     fs->fwd_s = fs->adj_s = 0; /* per-iteration times, as under gradient descent */
     R->res->iters = c->it;
-    if (stop || c->watchdog_failed || c->tau3_changed || c->refresh_due)
+    if (stop || c->watchdog_failed)
         return 1;
     if (c->it >= o->iters || fit_budget_done(R, obj_exact)) {
         c->budget_done = 1;
         return 1;
     }
-    return 0;
+    /* within the budget only: a diagonal costs several iterations' time */
+    c->refresh_due = c->w && o->precond_refresh > 0 && c->it % o->precond_refresh == 0;
+    return c->tau3_changed || c->refresh_due;
 }
 
 /* Under an inexact Chebyshev forward a line search that finds no decrease
@@ -444,8 +440,9 @@ double ed_fit_lbfgs_max_dk(const ed_fit_opts *o)
 }
 
 /* --precond gn-diag under L-BFGS: the variables' scale w from diag(M) at
- * R->k, from the states in fs: k0 at the start, the current k at each
- * --precond-refresh (the tau3 of the start; a later tau3 step keeps w). */
+ * R->k and the current tau3, from the states in fs: at k0 at the start,
+ * and at the accepted point at each --precond-refresh (otherwise a later
+ * tau3 step keeps w). */
 static int precond_weights(lbfgs_ctx *c)
 {
     ed_fit_run *R = c->R;
@@ -552,14 +549,17 @@ int fit_lbfgs(ed_fit_run *R)
         int refresh = c.refresh_due && !c.watchdog_failed;
         c.refresh_due = 0;
         if (refresh) {
-            /* diag(M) at the accepted point, whose states fs now holds: the
-             * restart takes its first step in the new variables, as a fit
-             * started from this k (--k) would */
+            /* diag(M) at the accepted point, from the states that fs now
+             * holds (an inexact method's own: w is only a scaling); the
+             * restart steps in the new variables, and frac moves as after
+             * any restart with progress */
             if (precond_weights(&c)) {
                 rc = -1;
                 break;
             }
             R->res->precond_refreshes++;
+            fit_pending_event(R, "precond-refresh");
+            frac = fmin(frac * 10, LBFGS_STEP_FRAC);
         }
         if ((c.tau3_changed || refresh) && !c.watchdog_failed) {
             /* the checkpoint's objective uses the new tau3 through fit_reg */
