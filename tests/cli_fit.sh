@@ -102,19 +102,20 @@ ok test $? -eq 0
 ok test $? -eq 0
 ok test "$(grep -c "precond: Gauss-Newton diagonal" "$T/gnr.log")" -eq 2
 ok test "$(grep -o "diag(J^T J) in .*" "$T/gnr.log" | sort -u | wc -l)" -eq 2
-ok python3 - "$T/gnr" "$T/gnr-b" "$T/gnr-none" <<'PY'
-import csv, json, math, sys
-def k(run): return [float(l) for l in open(run + "/k.txt") if l.strip() and not l.startswith("#")]
-def rel(a, b): return math.sqrt(sum((x - y) ** 2 for x, y in zip(a, b))) / math.sqrt(sum(y * y for y in b))
+"$ED" compare "$T/gnr-b" "$T/gnr" "$T/gnr-none" --json >"$T/gnr.json"
+ok test $? -eq 0
+ok python3 - "$T/gnr" "$T/gnr-b" "$T/gnr.json" <<'PY'
+import csv, json, sys
 def rows(run): return list(csv.DictReader(open(run + "/iterations.csv")))
-r, b, none = sys.argv[1:]
+r, b, cmp = sys.argv[1:]
 ev = [x["iter"] for x in rows(r) if "precond-refresh" in x["event"]]
 obj = max(abs(float(x["obj_exact"]) / float(y["obj_exact"]) - 1) for x, y in zip(rows(r)[6:], rows(b)[1:]))
-print("refresh at", ev, "| k vs the continued run", rel(k(r), k(b)), "objectives", obj,
-      "| k without the refresh", rel(k(none), k(b)))
+d_refresh, d_none = (x["dist"] for x in json.load(open(cmp))["runs"])
+print("refresh at", ev, "| k vs the continued run", d_refresh, "objectives", obj,
+      "| k without the refresh", d_none)
 sys.exit(not (ev == ["5"] and json.load(open(r + "/summary.json"))["precond_refreshes"] == 1
               and json.load(open(r + "/meta.json"))["options"]["precond_refresh"] == 5
-              and rel(k(r), k(b)) < 1e-7 and obj < 1e-8 and rel(k(none), k(b)) > 1e-4))
+              and d_refresh < 1e-7 and obj < 1e-8 and d_none > 1e-4))
 PY
 "$ED" compare "$T/gn1" "$T/gn-type2-inexact" "$T/gn-type2-inexact-lbfgs" >"$T/gn.cmp"
 ok grep -q "type2-inexact+gn-diag " "$T/gn.cmp"

@@ -546,7 +546,7 @@ int fit_lbfgs(ed_fit_run *R)
         fs_checkpoint_restore(&c.acc, fs);
         if (c.budget_done || R->stop_requested)
             break;
-        int refresh = c.refresh_due && !c.watchdog_failed;
+        int refresh = c.refresh_due; /* progress() sets it only past the watchdog */
         c.refresh_due = 0;
         if (refresh) {
             /* diag(M) at the accepted point, from the states that fs now
@@ -562,7 +562,8 @@ int fit_lbfgs(ed_fit_run *R)
             frac = fmin(frac * 10, LBFGS_STEP_FRAC);
         }
         if ((c.tau3_changed || refresh) && !c.watchdog_failed) {
-            /* the checkpoint's objective uses the new tau3 through fit_reg */
+            /* a restart from the accepted point; after a tau3 step the
+             * checkpoint's objective uses the new tau3 through fit_reg */
             stalls = 0;
             continue;
         }
