@@ -64,6 +64,10 @@ static void help(void)
         "  --precond-refresh N gn-diag with --lbfgs: every N iterations, the diagonal again\n"
         "                      at the current k and L-BFGS restarted in the new variables\n"
         "                      (default 0: the diagonal at the start only)\n"
+        "  --precond-refresh-stall N\n"
+        "                      gn-diag with --lbfgs: when a line search fails and L-BFGS\n"
+        "                      restarts, the diagonal again there if the last one is N or\n"
+        "                      more iterations old (default 0: never)\n"
         "  --grad-check on|off inexact methods: at each watchdog check, also the exact\n"
         "                      gradient, and the inexact one's relative error in the\n"
         "                      grad_err column (default on; not with --exact-solver\n"
@@ -127,7 +131,7 @@ int cmd_fit(int argc, char **argv)
     int lbfgs = 0, force = 0;
     const char *device = NULL, *precision = NULL, *exact_solver = NULL;
     int A = -1, B = -1, P = -1, iters = -1, threads = 0, tau3_every = -1, lbfgs_ls = -1;
-    int precond_probes = -1, precond_refresh = -1;
+    int precond_probes = -1, precond_refresh = -1, precond_refresh_stall = -1;
     double dual_ratio = -1, time_limit = -1, target = -1, step0 = -1, ntol = -1, ctol = -1;
     double rho = -1, tau3_start = -1, lbfgs_max_dk = -1;
     const char *ipopt_hessian = NULL;
@@ -174,7 +178,8 @@ int cmd_fit(int argc, char **argv)
             ed_arg_int(&a, "--effect-rounds", &rounds, 1, 1000) ||
             ed_arg_str(&a, "--precond", &precond) ||
             ed_arg_int(&a, "--precond-probes", &precond_probes, 1, 1 << 20) ||
-            ed_arg_int(&a, "--precond-refresh", &precond_refresh, 0, 1 << 20))
+            ed_arg_int(&a, "--precond-refresh", &precond_refresh, 0, 1 << 20) ||
+            ed_arg_int(&a, "--precond-refresh-stall", &precond_refresh_stall, 0, 1 << 20))
             continue;
         if (ed_arg_str(&a, "--with-effect", &wfx)) {
             ed_err e;
@@ -285,6 +290,11 @@ int cmd_fit(int argc, char **argv)
         if (o.precond != ED_PRECOND_GN_DIAG || o.update != ED_UPD_LBFGS)
             ed_die("fit: --precond-refresh applies to --precond gn-diag with --lbfgs only");
         o.precond_refresh = precond_refresh;
+    }
+    if (precond_refresh_stall >= 0) {
+        if (o.precond != ED_PRECOND_GN_DIAG || o.update != ED_UPD_LBFGS)
+            ed_die("fit: --precond-refresh-stall applies to --precond gn-diag with --lbfgs only");
+        o.precond_stall = precond_refresh_stall;
     }
     if (dual_ratio > 0)
         o.dual_ratio = dual_ratio;

@@ -246,8 +246,10 @@ int ed_run_write_meta(const char *dir, int argc, char **argv, const char *method
     json_object_set_new(op, "precond", json_string(ed_precond_name(o->precond)));
     if (o->precond == ED_PRECOND_GN_DIAG) {
         json_object_set_new(op, "precond_probes", json_integer(o->precond_probes));
-        if (o->update == ED_UPD_LBFGS)
+        if (o->update == ED_UPD_LBFGS) {
             json_object_set_new(op, "precond_refresh", json_integer(o->precond_refresh));
+            json_object_set_new(op, "precond_refresh_stall", json_integer(o->precond_stall));
+        }
     }
     json_object_set_new(op, "gamma", o->gamma_auto ? json_string("auto") : json_real(o->gamma));
     json_object_set_new(op, "armijo", json_real(o->armijo));

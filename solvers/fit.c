@@ -301,6 +301,11 @@ int ed_fit(const ed_system *sys, const ed_fit_opts *o, double *k, const double *
                        "fit: --precond-refresh applies to --precond gn-diag with --lbfgs only");
     if (o->precond_refresh < 0)
         return ed_errf(err, "fit: --precond-refresh must be >= 0 (got %d)", o->precond_refresh);
+    if (o->precond_stall > 0 && (o->precond != ED_PRECOND_GN_DIAG || o->update != ED_UPD_LBFGS))
+        return ed_errf(
+            err, "fit: --precond-refresh-stall applies to --precond gn-diag with --lbfgs only");
+    if (o->precond_stall < 0)
+        return ed_errf(err, "fit: --precond-refresh-stall must be >= 0 (got %d)", o->precond_stall);
     if (o->threads > 0)
         omp_set_num_threads(o->threads);
     R.g = calloc((size_t)nt, sizeof(double));

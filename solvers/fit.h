@@ -43,6 +43,9 @@ typedef struct {
                             is exact; above, this many Rademacher probes */
     int precond_refresh; /* gn-diag with L-BFGS: every this many iterations, diag(M) again
                             at the current k and a restart in the new variables (0: never) */
+    int precond_stall;   /* gn-diag with L-BFGS (--precond-refresh-stall): at a restart after
+                            a failed line search, diag(M) again if the last one is at least
+                            this many iterations old (0: never) */
     int grad_check;      /* inexact methods: at each watchdog check, also the exact
                             gradient, and the inexact one's relative error (grad_err) */
     int iters;           /* outer iteration budget */
@@ -127,7 +130,7 @@ typedef struct {
     long lbfgs_gradients_skipped; /* ... of which rejected without a gradient */
     int lbfgs_stale_checks;       /* step-0 trials of the stale-objective check */
     int lbfgs_stale_searches;     /* ... that ended their line search */
-    int precond_refreshes;        /* diag(M) computed again (precond_refresh) */
+    int precond_refreshes;        /* diag(M) computed again (precond_refresh, precond_stall) */
     int A_final, B_final;
     double gamma;
     double rho, alpha_jacobi;

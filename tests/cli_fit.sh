@@ -201,6 +201,49 @@ PY
 # exact methods have no stale objective: the check is off for them
 ok test "$(meta_option "$T/type1-exact-lbfgs" lbfgs_stale_check)" = false
 
+# --precond-refresh-stall N: at a restart after a failed line search (libLBFGS's
+# -998, no decrease within the cap, or -994, no descent direction), diag(M)
+# again at the accepted point if the last one is N or more iterations old. On
+# a starved run (A = B = 16) with failed searches: every refresh sits at such
+# a restart, every such restart without one comes less than N iterations
+# after the last diagonal, the counts agree, and with N above the budget the
+# iterates are those of N = 0.
+GNS="--method type2-inexact --lbfgs --A 16 --B 16 --precond gn-diag --iters 30 --P 5"
+for n in 0 3 1000; do
+    "$ED" fit "$T/c4" $GNS --precond-refresh-stall $n -o "$T/gns$n" 2>"$T/gns$n.log"
+    ok test $? -eq 0
+done
+ok same_iterates "$T/gns0" "$T/gns1000"
+ok test "$(meta_option "$T/gns3" precond_refresh_stall)" = 3
+ok python3 - "$T/gns3" "$T/gns3.log" "$T/gns0" <<'PY'
+import csv, json, re, sys
+run, log, run0 = sys.argv[1:]
+n, last, refreshes, unrefreshed = 3, 0, [], 0
+for r in csv.DictReader(open(run + "/iterations.csv")):
+    it, toks = int(r["iter"]), r["event"].split(";")
+    for a, b in zip(toks, toks[1:] + [""]):
+        if a == "precond-refresh(stall)":
+            if b not in ("lbfgs-restart(-998)", "lbfgs-restart(-994)") or it - last < n:
+                sys.exit("refresh at iteration %d (%s), the last diagonal at %d" % (it, b, last))
+            refreshes.append(it)
+            last = it
+        elif a in ("lbfgs-restart(-998)", "lbfgs-restart(-994)"):
+            prev = toks[toks.index(a) - 1] if toks.index(a) > 0 else ""
+            if prev != "precond-refresh(stall)":
+                if it - last >= n:
+                    sys.exit("no refresh at the restart of iteration %d (last diagonal %d)" % (it, last))
+                unrefreshed += 1
+text = open(log).read()
+diags = re.findall(r"precond: Gauss-Newton diagonal .*diag\(J\^T J\) in (.*)", text)
+s = json.load(open(run + "/summary.json"))
+s0 = json.load(open(run0 + "/summary.json"))
+print("stall refreshes at", refreshes, "| restarts without one", unrefreshed,
+      "| diagonals", len(diags), "| distinct", len(set(diags)))
+sys.exit(not (len(refreshes) >= 2 and unrefreshed >= 1 and s["precond_refreshes"] == len(refreshes)
+              and len(diags) == 1 + len(refreshes) and len(set(diags)) >= 2
+              and s0["precond_refreshes"] == 0))
+PY
+
 # The watchdog's gradient check: at each watchdog check also the exact
 # gradient (eqs. 4-7), and the inexact gradient's relative error in
 # grad_err. It changes no iterate (L-BFGS with a fixed line-search cap;
@@ -675,6 +718,9 @@ ok refuse --method type1-exact --precond gn-diag --precond-probes 0
 ok refuse --method type1-exact --precond gn-diag --precond-refresh 5
 ok refuse --method type1-exact --lbfgs --precond-refresh 5
 ok refuse --method type1-exact --lbfgs --precond gn-diag --precond-refresh -1
+ok refuse --method type1-exact --precond gn-diag --precond-refresh-stall 5
+ok refuse --method type1-exact --lbfgs --precond-refresh-stall 5
+ok refuse --method type1-exact --lbfgs --precond gn-diag --precond-refresh-stall -1
 ok refuse --method type1-exact --with-effect mooney=2
 ok refuse --method type1-exact --iters 2 -o --iters
 ok test ! -e ./--iters

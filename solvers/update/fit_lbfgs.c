@@ -23,6 +23,7 @@ typedef struct {
     int budget_done;
     int tau3_changed;
     int refresh_due; /* --precond-refresh: diag(M) again at this iteration's k */
+    int it_w;        /* the iteration whose k gave the last diag(M) */
     double floor_k;
     /* trial points may move k by at most max_dk_frac max|k| of the
      * accepted point (0: no cap), see step_too_long */
@@ -465,7 +466,25 @@ static int precond_weights(lbfgs_ctx *c)
     for (int t = 0; t < nt; t++)
         c->w[t] = sqrt(dmax / c->w[t]);
     free(jtj);
+    c->it_w = c->it;
     return 0;
+}
+
+/* --precond-refresh-stall N: whether the restart after a failed line search
+ * (libLBFGS's status st: no decrease within the cap, or a direction that is
+ * no descent one) computes diag(M) again at the accepted point. The
+ * full teddy's type1-exact --lbfgs, with the diagonal of k0, needed 7 to 10
+ * halvings per search from C = 3.5e-5 on, where the diagonal of its current
+ * k took it on (--precond-refresh 25, docs/methods.md); the GPU's
+ * type2-inexact runs stopped near the same objective, their searches
+ * failing at 10 evaluations. A diagonal at most every N iterations: at the
+ * same point a second one would repeat the first. */
+static int stall_refresh_due(const lbfgs_ctx *c, int st)
+{
+    const ed_fit_opts *o = c->R->o;
+    return c->w && o->precond_stall > 0 && !c->first_failed &&
+           (st == LBFGSERR_MAXIMUMLINESEARCH || st == LBFGSERR_INCREASEGRADIENT) &&
+           c->it - c->it_w >= o->precond_stall;
 }
 
 int fit_lbfgs(ed_fit_run *R)
@@ -637,6 +656,15 @@ int fit_lbfgs(ed_fit_run *R)
             snprintf(R->res->stop_reason, sizeof R->res->stop_reason,
                      "L-BFGS line search found no decrease (status %d)", st);
             break;
+        }
+        if (stall_refresh_due(&c, st)) {
+            /* the restart's direction in variables scaled at this k */
+            if (precond_weights(&c)) {
+                rc = -1;
+                break;
+            }
+            R->res->precond_refreshes++;
+            fit_pending_event(R, "precond-refresh(stall)");
         }
         R->res->lbfgs_restarts++;
         char ev[32];
