@@ -658,6 +658,8 @@ int fit_lbfgs(ed_fit_run *R)
             break;
         }
         if (stall_refresh_due(&c, st)) {
+            if (fit_budget_done(R, NAN))
+                break; /* the time limit: no diagonal (several iterations' time) after it */
             /* the restart's direction in variables scaled at this k */
             if (precond_weights(&c)) {
                 rc = -1;
