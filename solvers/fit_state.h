@@ -70,7 +70,7 @@ int fs_exact_objective_grad(ed_fit_state *fs, const double *k, double *C, double
 
 /* diag(J^T J) of the misfit over all samples (and ranks) at the accepted
  * states, exact at k at the start of a fit; at an inexact method's
- * --precond-refresh its own (gn_precond.h). */
+ * --precond-refresh or --precond-refresh-stall its own (gn_precond.h). */
 int fs_gn_jtj_diag(ed_fit_state *fs, const double *k, int probes, double *jtj, int *exact,
                    ed_err *err);
 

@@ -13,7 +13,7 @@
  * (g.p > 0); it is solved by Jacobi-preconditioned conjugate gradients.
  *
  * diag(J^T J) at k comes at the start of a fit (and, under L-BFGS with
- * --precond-refresh, again every N iterations at the accepted states,
+ * --precond-refresh or --precond-refresh-stall, again at the accepted states,
  * which an inexact method has not converged), from exact adjoint solves
  * at each sample's state: J^T z = -E_kx^T H^-1 S^T z. With
  * unit vectors z (one per marker coordinate) it is exact; with more marker

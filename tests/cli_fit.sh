@@ -203,46 +203,64 @@ ok test "$(meta_option "$T/type1-exact-lbfgs" lbfgs_stale_check)" = false
 
 # --precond-refresh-stall N: at a restart after a failed line search (libLBFGS's
 # -998, no decrease within the cap, or -994, no descent direction), diag(M)
-# again at the accepted point if the last one is N or more iterations old. On
-# a starved run (A = B = 16) with failed searches: every refresh sits at such
-# a restart, every such restart without one comes less than N iterations
-# after the last diagonal, the counts agree, and with N above the budget the
-# iterates are those of N = 0.
-GNS="--method type2-inexact --lbfgs --A 16 --B 16 --precond gn-diag --iters 30 --P 5"
+# again at the accepted point if the last one is N or more iterations old,
+# and not where the run backtracks instead. On starved runs (A = B = 16 and
+# 4) with failed searches: every refresh sits just before such a restart,
+# every such restart without one comes less than N iterations after the
+# last diagonal, the counts agree, and with N above the budget the iterates
+# are those of N = 0. With P = 1000 the watchdog checks only after failed
+# searches, and some of them backtrack where a refresh would be due.
+GNS="--method type2-inexact --lbfgs --precond gn-diag --iters 40"
 for n in 0 3 1000; do
-    "$ED" fit "$T/c4" $GNS --precond-refresh-stall $n -o "$T/gns$n" 2>"$T/gns$n.log"
+    "$ED" fit "$T/c4" $GNS --A 16 --B 16 --P 5 --precond-refresh-stall $n -o "$T/gns$n" \
+        2>"$T/gns$n.log"
     ok test $? -eq 0
 done
+"$ED" fit "$T/c4" $GNS --A 4 --B 4 --P 1000 --precond-refresh-stall 1 -o "$T/gnsw" 2>"$T/gnsw.log"
+ok test $? -eq 0
 ok same_iterates "$T/gns0" "$T/gns1000"
 ok test "$(meta_option "$T/gns3" precond_refresh_stall)" = 3
-ok python3 - "$T/gns3" "$T/gns3.log" "$T/gns0" <<'PY'
+stall_refreshes() { # stall_refreshes RUN N: where the refreshes fall (above)
+    python3 - "$1" "$2" <<'PY'
 import csv, json, re, sys
-run, log, run0 = sys.argv[1:]
-n, last, refreshes, unrefreshed = 3, 0, [], 0
+run, n = sys.argv[1], int(sys.argv[2])
+last, refreshes, unrefreshed, backtracks, statuses = 0, [], 0, 0, set()
+restart = ("lbfgs-restart(-998)", "lbfgs-restart(-994)")
 for r in csv.DictReader(open(run + "/iterations.csv")):
     it, toks = int(r["iter"]), r["event"].split(";")
-    for a, b in zip(toks, toks[1:] + [""]):
+    for i, a in enumerate(toks):
+        nxt = toks[i + 1] if i + 1 < len(toks) else ""
+        prev = toks[i - 1] if i else ""
         if a == "precond-refresh(stall)":
-            if b not in ("lbfgs-restart(-998)", "lbfgs-restart(-994)") or it - last < n:
-                sys.exit("refresh at iteration %d (%s), the last diagonal at %d" % (it, b, last))
+            if nxt not in restart or it - last < n:
+                sys.exit("refresh at iteration %d (then %r), the last diagonal at %d" % (it, nxt, last))
             refreshes.append(it)
+            statuses.add(nxt)
             last = it
-        elif a in ("lbfgs-restart(-998)", "lbfgs-restart(-994)"):
-            prev = toks[toks.index(a) - 1] if toks.index(a) > 0 else ""
-            if prev != "precond-refresh(stall)":
-                if it - last >= n:
-                    sys.exit("no refresh at the restart of iteration %d (last diagonal %d)" % (it, last))
-                unrefreshed += 1
-text = open(log).read()
-diags = re.findall(r"precond: Gauss-Newton diagonal .*diag\(J\^T J\) in (.*)", text)
+        elif a in restart and prev != "precond-refresh(stall)":
+            if it - last >= n:
+                sys.exit("no refresh at the restart of iteration %d (last diagonal %d)" % (it, last))
+            unrefreshed += 1
+        elif "backtrack" in a:
+            backtracks += 1
+diags = re.findall(r"precond: Gauss-Newton diagonal .*diag\(J\^T J\) in (.*)",
+                   open(run + ".log").read())
 s = json.load(open(run + "/summary.json"))
-s0 = json.load(open(run0 + "/summary.json"))
-print("stall refreshes at", refreshes, "| restarts without one", unrefreshed,
-      "| diagonals", len(diags), "| distinct", len(set(diags)))
-sys.exit(not (len(refreshes) >= 2 and unrefreshed >= 1 and s["precond_refreshes"] == len(refreshes)
-              and len(diags) == 1 + len(refreshes) and len(set(diags)) >= 2
-              and s0["precond_refreshes"] == 0))
+print("%s: stall refreshes at %s %s | restarts without one %d | backtracks %d | diagonals %d (%d distinct)"
+      % (run.split("/")[-1], refreshes, sorted(statuses), unrefreshed, backtracks, len(diags),
+         len(set(diags))))
+ok = (len(refreshes) >= 2 and s["precond_refreshes"] == len(refreshes)
+      and len(diags) == 1 + len(refreshes) and len(set(diags)) >= 2)
+# what each run is there for: N = 3 skips some restarts; A = B = 4 backtracks
+# where N = 1 would refresh, and refreshes at both statuses
+ok = ok and (unrefreshed >= 1 if n > 1 else backtracks >= 1 and len(statuses) == 2)
+sys.exit(not ok)
 PY
+}
+ok stall_refreshes "$T/gns3" 3
+ok stall_refreshes "$T/gnsw" 1
+ok test "$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["precond_refreshes"])' \
+    "$T/gns0/summary.json")" = 0
 
 # The watchdog's gradient check: at each watchdog check also the exact
 # gradient (eqs. 4-7), and the inexact gradient's relative error in

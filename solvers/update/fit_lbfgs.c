@@ -31,8 +31,8 @@ typedef struct {
     /* libLBFGS works on u = k / (scale w) (see lbfgs_scale); kbuf holds k */
     double scale;
     /* --precond gn-diag: w_t = sqrt(max diag(M) / diag(M)_t) at k0, or at
-     * the last --precond-refresh (gn_precond.h), L-BFGS's diagonal
-     * preconditioning as a change of variables; NULL: w = 1 */
+     * the last --precond-refresh or --precond-refresh-stall (gn_precond.h),
+     * L-BFGS's diagonal preconditioning as a change of variables; NULL: w = 1 */
     double *w;
     double *kbuf;
     /* the point that libLBFGS's line search starts from (see
@@ -442,8 +442,8 @@ double ed_fit_lbfgs_max_dk(const ed_fit_opts *o)
 
 /* --precond gn-diag under L-BFGS: the variables' scale w from diag(M) at
  * R->k and the current tau3, from the states in fs: at k0 at the start,
- * and at the accepted point at each --precond-refresh (otherwise a later
- * tau3 step keeps w). */
+ * and at the accepted point at each --precond-refresh and
+ * --precond-refresh-stall (otherwise a later tau3 step keeps w). */
 static int precond_weights(lbfgs_ctx *c)
 {
     ed_fit_run *R = c->R;
@@ -658,6 +658,8 @@ int fit_lbfgs(ed_fit_run *R)
             break;
         }
         if (stall_refresh_due(&c, st)) {
+            /* frac was cut above as after any restart without progress: the
+             * new variables do not bring the minimum any farther away */
             if (fit_budget_done(R, NAN))
                 break; /* the time limit: no diagonal (several iterations' time) after it */
             /* the restart's direction in variables scaled at this k */
