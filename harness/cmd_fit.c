@@ -286,16 +286,14 @@ int cmd_fit(int argc, char **argv)
             ed_die("fit: --precond-probes applies to --precond gn-diag only");
         o.precond_probes = precond_probes;
     }
-    if (precond_refresh >= 0) {
-        if (o.precond != ED_PRECOND_GN_DIAG || o.update != ED_UPD_LBFGS)
-            ed_die("fit: --precond-refresh applies to --precond gn-diag with --lbfgs only");
+    if ((precond_refresh >= 0 || precond_refresh_stall >= 0) &&
+        (o.precond != ED_PRECOND_GN_DIAG || o.update != ED_UPD_LBFGS))
+        ed_die("fit: %s applies to --precond gn-diag with --lbfgs only",
+               precond_refresh >= 0 ? "--precond-refresh" : "--precond-refresh-stall");
+    if (precond_refresh >= 0)
         o.precond_refresh = precond_refresh;
-    }
-    if (precond_refresh_stall >= 0) {
-        if (o.precond != ED_PRECOND_GN_DIAG || o.update != ED_UPD_LBFGS)
-            ed_die("fit: --precond-refresh-stall applies to --precond gn-diag with --lbfgs only");
+    if (precond_refresh_stall >= 0)
         o.precond_stall = precond_refresh_stall;
-    }
     if (dual_ratio > 0)
         o.dual_ratio = dual_ratio;
     if (gamma) {

@@ -470,6 +470,17 @@ static int precond_weights(lbfgs_ctx *c)
     return 0;
 }
 
+/* A diagonal after the first (--precond-refresh, --precond-refresh-stall):
+ * w at the accepted point, counted, and its event on the pending row. */
+static int refresh_precond(lbfgs_ctx *c, const char *event)
+{
+    if (precond_weights(c))
+        return -1;
+    c->R->res->precond_refreshes++;
+    fit_pending_event(c->R, event);
+    return 0;
+}
+
 /* --precond-refresh-stall N: whether the restart after a failed line search
  * (libLBFGS's status st: no decrease within the cap, or a direction that is
  * no descent one) computes diag(M) again at the accepted point. The
@@ -572,12 +583,10 @@ int fit_lbfgs(ed_fit_run *R)
              * holds (an inexact method's own: w is only a scaling); the
              * restart steps in the new variables, and frac moves as after
              * any restart with progress */
-            if (precond_weights(&c)) {
+            if (refresh_precond(&c, "precond-refresh")) {
                 rc = -1;
                 break;
             }
-            R->res->precond_refreshes++;
-            fit_pending_event(R, "precond-refresh");
             frac = fmin(frac * 10, LBFGS_STEP_FRAC);
         }
         if ((c.tau3_changed || refresh) && !c.watchdog_failed) {
@@ -663,12 +672,10 @@ int fit_lbfgs(ed_fit_run *R)
             if (fit_budget_done(R, NAN))
                 break; /* the time limit: no diagonal (several iterations' time) after it */
             /* the restart's direction in variables scaled at this k */
-            if (precond_weights(&c)) {
+            if (refresh_precond(&c, "precond-refresh(stall)")) {
                 rc = -1;
                 break;
             }
-            R->res->precond_refreshes++;
-            fit_pending_event(R, "precond-refresh(stall)");
         }
         R->res->lbfgs_restarts++;
         char ev[32];
